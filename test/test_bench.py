@@ -38,8 +38,9 @@ def test_distribution_and_grid_loss_count_what_they_are_given():
 def test_a_tiny_bench_run_reports_every_field(ros_domain, tmp_path):
     config = cfg.load_rig_config(cfg.default_config_path())
     report = run_bench(config, TINY, tmp_path)
-    assert {'machine', 'settings', 'throughput', 'chain', 'rig_realtime', 'rig_lockstep',
-            'offline', 'ekf_us', 'recorder', 'ratios'} <= set(report)
+    assert {'machine', 'settings', 'throughput', 'chain', 'hollow_realtime', 'hollow_lockstep',
+            'rig_realtime', 'rig_lockstep', 'offline', 'ekf_us', 'recorder',
+            'ratios'} <= set(report)
     assert isinstance(report['machine']['cores'], int)
     t = report['throughput']
     assert len(t['sent']) == len(t['received']) == 2
@@ -47,10 +48,10 @@ def test_a_tiny_bench_run_reports_every_field(ros_domain, tmp_path):
     for layout in TINY.layouts:
         chain = report['chain'][layout]
         assert set(chain['latency']) == DIST_KEYS and chain['sent'] == 300
-        for mode in ('rig_realtime', 'rig_lockstep'):
+        for mode in ('hollow_realtime', 'hollow_lockstep', 'rig_realtime', 'rig_lockstep'):
             rig = report[mode][layout]
             assert rig['outcome'] == 'trigger_clock reached the end of its duration'
-            assert rig['triggers_expected'] == round(1000 * (1.0 if mode == 'rig_realtime'
+            assert rig['triggers_expected'] == round(1000 * (1.0 if mode.endswith('realtime')
                                                                else 0.3))
             assert _number(rig['achieved_rate_hz']) and rig['achieved_rate_hz'] > 0
             assert '/rig/trigger' in rig['topics'] and '/psd/centroid' in rig['topics']
@@ -62,8 +63,12 @@ def test_a_tiny_bench_run_reports_every_field(ros_domain, tmp_path):
             assert rig['cpu_cores'] and all(v is None or v >= 0 for v in rig['cpu_cores'].values())
             assert all(v > 0 for v in rig['peak_rss_mib'].values())
             assert _number(rig['load_avg_1min_before'])
-        assert set(report['ratios'][layout]) == {'command_p50', 'command_p99', 'centroid_p50',
-                                                 'centroid_p99'}
+        # Lockstep loses nothing, with or without the computation.
+        assert all(loss['lost'] in (0, None)
+                   for loss in report['hollow_lockstep'][layout]['topics'].values())
+        assert set(report['ratios'][layout]) == {
+            'command_p50', 'command_p99', 'centroid_p50', 'centroid_p99',
+            'command_p50_vs_hollow', 'cpu_vs_hollow', 'lockstep_rate_vs_hollow'}
     assert report['offline']['real_time_factor'] > 0
     assert {'predict_imu', 'update_tracker_point', 'update_encoders'} <= set(report['ekf_us'])
     steps = report['recorder']['steps']
@@ -71,6 +76,7 @@ def test_a_tiny_bench_run_reports_every_field(ros_domain, tmp_path):
     # The outputs: table, JSON (without the latency samples), figure.
     text = rep.table(report)
     assert '| figure | value | load avg (1 min) |' in text and 'offline runner' in text
+    assert 'hollow graph, lockstep, composed: triggers per wall second' in text
     rep.write_json(report, tmp_path / 'bench.json')
     loaded = json.loads((tmp_path / 'bench.json').read_text())
     assert '_samples' not in loaded and loaded['rig_realtime'].keys() == set(TINY.layouts)

@@ -24,7 +24,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.description = (
         'Measure, one after the other in one run: raw rclpy publisher -> subscriber '
         'throughput; the bare 4-delivery forwarding chain at 1 kHz in separate processes and '
-        'composed; the realtime rig (trigger rate, lost samples by stamp grid, trigger -> '
+        'composed; the hollow graph (the rig\'s topics, types and publishing pattern without its '
+        'computation: the middleware floor of this graph) in both layouts, realtime and '
+        'lockstep; the realtime rig (trigger rate, lost samples by stamp grid, trigger -> '
         'command / fused pose latency from an outside listener, CPU and peak RSS per process) '
         'in both layouts; the lockstep rig; the offline runner; EKF update cost; recorder '
         'throughput. Prints a Markdown table with the machine and the load average of each '

@@ -60,6 +60,16 @@ def table(report: Mapping[str, Any]) -> str:
     for layout, c in report.get('chain', {}).items():
         row(f'bare 4-delivery chain at {c["rate_hz"]:g} Hz, {layout}: p50 / p99 / max',
             f'{_dist(c["latency"])} (lost {c["lost"]})', c)
+    for layout, r in report.get('hollow_realtime', {}).items():
+        lost = {t: v['lost'] for t, v in r['topics'].items() if t in KEY_TOPICS and v['lost']}
+        row(f'hollow graph (rig topics, no computation), realtime, {layout}: trigger rate, CPU, '
+            'lost', f'{_f(r["achieved_rate_hz"], 1)} Hz, {_f(r["total_cpu_cores"])} cores, lost: '
+            + (', '.join(f'{t} {n}' for t, n in lost.items()) or 'none'), r)
+        row(f'hollow graph, realtime, {layout}: trigger → /tracker/head/command p50 / p99 / max',
+            _dist(r['latency'].get('/tracker/head/command')), r)
+    for layout, r in report.get('hollow_lockstep', {}).items():
+        row(f'hollow graph, lockstep, {layout}: triggers per wall second',
+            f'{_f(r["achieved_rate_hz"], 0)} /s', r)
     for layout, r in report.get('rig_realtime', {}).items():
         lost = {t: v['lost'] for t, v in r['topics'].items() if t in KEY_TOPICS}
         row(f'realtime rig, {layout}: achieved trigger rate',
@@ -75,13 +85,18 @@ def table(report: Mapping[str, Any]) -> str:
         row(f'realtime rig, {layout}: trigger → command / bare chain (p50, p99)',
             f'{_f(ratio.get("command_p50"))}×, {_f(ratio.get("command_p99"))}× (centroid: '
             f'{_f(ratio.get("centroid_p50"))}×, {_f(ratio.get("centroid_p99"))}×)', r)
+        if 'cpu_vs_hollow' in ratio:
+            row(f'realtime rig, {layout}: over its hollow graph (command p50, CPU)',
+                f'{_f(ratio["command_p50_vs_hollow"])}×, {_f(ratio["cpu_vs_hollow"])}×', r)
         row(f'realtime rig, {layout}: CPU (all nodes) / listener', f'{_f(r["total_cpu_cores"])}'
             f' cores / {_f(r["listener_cpu_cores"])} cores', r)
         row(f'realtime rig, {layout}: peak RSS (all nodes)',
             f'{r["total_peak_rss_mib"]:.0f} MiB', r)
     for layout, r in report.get('rig_lockstep', {}).items():
+        share = report.get('ratios', {}).get(layout, {}).get('lockstep_rate_vs_hollow')
         row(f'lockstep rig, {layout}: triggers per wall second',
-            f'{_f(r["achieved_rate_hz"], 0)} /s', r)
+            f'{_f(r["achieved_rate_hz"], 0)} /s'
+            + ('' if share is None else f' ({_f(share)}× its hollow graph)'), r)
     if 'split' in report:
         _split_rows(report['split'], row)
     if 'offline' in report:
@@ -160,7 +175,8 @@ def figure(report: Mapping[str, Any], path: Path) -> Path | None:
     ax.axhline(0.99, color='grey', lw=0.5, ls=':')
     ax.axhline(0.5, color='grey', lw=0.5, ls=':')
     ax.grid(True, which='both', alpha=0.3)
-    ax.set_title('Latency: bare chain (source → 3 forwarders → source) vs rig (outside listener)',
+    ax.set_title('Latency: bare chain (source → 3 forwarders → source), hollow graph and rig '
+                 '(outside listener)',
                  fontsize=9)
     ax.legend(fontsize=7, loc='lower right')
     fig.tight_layout()

@@ -166,14 +166,20 @@ def _timing(config: Mapping[str, Any]) -> RigTiming:
 def run_rig(config: Mapping[str, Any], run_dir: Path, *, clock: str, duration_s: float,
             compose: Sequence[Sequence[str]] | None = None,
             nodes: Sequence[str] | None = None, exclude: Sequence[str] = (),
-            replace: Mapping[str, str] | None = None, startup_timeout_s: float = 120.0,
+            replace: Mapping[str, str | Sequence[str]] | None = None,
+            remote: Sequence[str] = (), startup_timeout_s: float = 120.0,
             say: Callable[[str], None] = lambda line: None) -> RigRunResult:
-    """Run the rig of ``config`` for ``duration_s`` of rig time with the ``clock`` mode."""
+    """Run the rig of ``config`` for ``duration_s`` of rig time with the ``clock`` mode.
+
+    ``replace`` and ``remote`` are ``plan_rig``'s ``commands`` and ``remote``: a replacement
+    process may run the ``remote`` nodes too (:mod:`trackerpose_ros.bench.hollow`).
+    """
     plan = plan_rig(config, run_dir, nodes=nodes, exclude=exclude, commands=replace,
-                    clock=clock, duration_s=duration_s, extra_trigger_subscribers=1,
-                    compose=compose)
+                    remote=remote, clock=clock, duration_s=duration_s,
+                    extra_trigger_subscribers=1, compose=compose)
     timing = _timing(plan.config)
-    topics = topic_plan(plan.config, [n for launch in plan.launches for n in launch.nodes])
+    topics = topic_plan(plan.config, [*(n for launch in plan.launches for n in launch.nodes),
+                                      *plan.remote])
     session = RosSession('trackerpose_bench')
     sampler = ProcSampler()
     try:

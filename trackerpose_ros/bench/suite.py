@@ -16,10 +16,10 @@ from importlib import metadata
 from pathlib import Path
 from typing import Any
 
-from trackerpose_ros.bench import costs, middleware, netns, rigrun, split
+from trackerpose_ros.bench import costs, hollow, middleware, netns, rigrun, split
 from trackerpose_ros.bench.stats import ratio
 
-PARTS = ('throughput', 'chain', 'realtime', 'lockstep', 'offline', 'ekf', 'recorder')
+PARTS = ('throughput', 'chain', 'hollow', 'realtime', 'lockstep', 'offline', 'ekf', 'recorder')
 # Measured only when asked for (``--split``): needs root for network namespaces.
 OPTIONAL_PARTS = ('split',)
 LAYOUTS = tuple(middleware.LAYOUTS)
@@ -125,6 +125,23 @@ def run_bench(config: Mapping[str, Any], settings: BenchSettings, out_dir: Path,
                 samples[f'bare chain ({layout})'] = result.latencies_ms
                 return result.as_dict()
             report['chain'][layout] = _section(one, say, f'bare 4-delivery chain ({layout})')
+    for mode, duration in (('realtime', s.realtime_duration_s),
+                           ('lockstep', s.lockstep_duration_s)):
+        if 'hollow' not in s.parts:
+            break
+        report[f'hollow_{mode}'] = {}
+        for layout in s.layouts:
+            def one(mode=mode, layout=layout, duration=duration):
+                graph = hollow.hollow_rig(config, layout)
+                result = rigrun.run_rig(graph.config, out_dir / f'hollow_{mode}_{layout}',
+                                        clock=mode, duration_s=duration, replace=graph.replace,
+                                        remote=graph.remote, exclude=graph.exclude, say=say)
+                if mode == 'realtime' and COMMAND_TOPIC in result.latencies_ms:
+                    samples[f'hollow graph trigger -> {COMMAND_TOPIC} ({layout})'] = \
+                        result.latencies_ms[COMMAND_TOPIC]
+                return result.as_dict()
+            report[f'hollow_{mode}'][layout] = _section(
+                one, say, f'{mode} hollow graph, no computation ({layout})')
     for mode, part, duration in (('realtime', 'realtime', s.realtime_duration_s),
                                  ('lockstep', 'lockstep', s.lockstep_duration_s)):
         if part not in s.parts:
@@ -172,8 +189,10 @@ def _split(config: Mapping[str, Any], s: BenchSettings, out_dir: Path,
 
 
 def ratios(report: Mapping[str, Any]) -> dict[str, dict[str, float | None]]:
-    """Rig trigger → command (and → centroid) latency over the bare chain's, per layout."""
-    out = {}
+    """Per layout: rig trigger → command (and → centroid) latency over the bare chain's; the
+    rig over its hollow graph (same topics, no computation): command latency, CPU, and lockstep
+    triggers per second."""
+    out: dict[str, dict[str, float | None]] = {}
     for layout, rig in report.get('rig_realtime', {}).items():
         bare = report.get('chain', {}).get(layout, {}).get('latency', {})
         for topic, key in ((COMMAND_TOPIC, 'command'), (CENTROID_TOPIC, 'centroid')):
@@ -181,4 +200,17 @@ def ratios(report: Mapping[str, Any]) -> dict[str, dict[str, float | None]]:
             out.setdefault(layout, {}).update({
                 f'{key}_p50': ratio(latency.get('p50_ms'), bare.get('p50_ms')),
                 f'{key}_p99': ratio(latency.get('p99_ms'), bare.get('p99_ms'))})
+        floor = report.get('hollow_realtime', {}).get(layout)
+        if floor is not None:
+            latency = rig['latency'].get(COMMAND_TOPIC, {})
+            hollow_latency = floor['latency'].get(COMMAND_TOPIC, {})
+            out[layout].update({
+                'command_p50_vs_hollow': ratio(latency.get('p50_ms'),
+                                               hollow_latency.get('p50_ms')),
+                'cpu_vs_hollow': ratio(rig['total_cpu_cores'], floor['total_cpu_cores'])})
+    for layout, rig in report.get('rig_lockstep', {}).items():
+        floor = report.get('hollow_lockstep', {}).get(layout)
+        if floor is not None:
+            out.setdefault(layout, {})['lockstep_rate_vs_hollow'] = ratio(
+                rig['achieved_rate_hz'], floor['achieved_rate_hz'])
     return out
