@@ -160,7 +160,7 @@ def figure(report: Mapping[str, Any], path: Path) -> Path | None:
     import matplotlib.pyplot as plt
     import numpy as np
 
-    fig, ax = plt.subplots(figsize=(8.0, 4.8))
+    fig, ax = plt.subplots(figsize=(10.0, 5.2))
     for label, values in samples.items():
         x = np.sort(np.asarray(values, dtype=float))
         y = np.arange(1, x.size + 1) / x.size
@@ -178,9 +178,8 @@ def figure(report: Mapping[str, Any], path: Path) -> Path | None:
     ax.set_title('Latency: bare chain (source → 3 forwarders → source), hollow graph and rig '
                  '(outside listener)',
                  fontsize=9)
-    ax.legend(fontsize=7, loc='lower right')
-    fig.tight_layout()
+    ax.legend(fontsize=7, loc='upper center', bbox_to_anchor=(0.5, -0.13), ncol=2)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=120)
+    fig.savefig(path, dpi=110, bbox_inches='tight')  # the legend below the axes
     plt.close(fig)
     return path
