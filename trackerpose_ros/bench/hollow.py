@@ -67,9 +67,6 @@ class HollowSpec:
     def samples_trigger(self) -> bool:
         return bool(self.on_trigger)
 
-    def outputs(self) -> tuple[Topic, ...]:
-        return (*self.on_trigger, *(t for topics in self.on_input.values() for t in topics))
-
 
 # From the nodes' create_publisher / create_subscription calls (trackerpose_ros/nodes/).
 HOLLOW_NODES: dict[str, HollowSpec] = {
