@@ -81,3 +81,27 @@ def test_a_tiny_bench_run_reports_every_field(ros_domain, tmp_path):
     loaded = json.loads((tmp_path / 'bench.json').read_text())
     assert '_samples' not in loaded and loaded['rig_realtime'].keys() == set(TINY.layouts)
     assert rep.figure(report, tmp_path / 'latency.png').stat().st_size > 0
+
+
+def test_a_replaced_node_runs_as_its_own_process_in_the_bench_rig(ros_domain, tmp_path):
+    import sys
+
+    config = cfg.load_rig_config(cfg.default_config_path())
+    command = f'{sys.executable} -m trackerpose_ros.nodes.mirror_controller'
+    settings = BenchSettings(lockstep_duration_s=0.3, layouts=('composed',), parts=('lockstep',))
+    report = run_bench(config, settings, tmp_path, replace={'mirror_controller': command})
+    rig = report['rig_lockstep']['composed']
+    # Not composed into the loop's process: started with the user's command, on its own.
+    assert 'mirror_controller' in rig['processes']
+    assert 'tracker_head+psd_adc_emulator+fpga_centroid' in rig['processes']
+    assert rig['outcome'] == 'trigger_clock reached the end of its duration'
+    assert all(loss['lost'] in (0, None) for loss in rig['topics'].values())
+    assert report['replaced'] == {'mirror_controller': command}
+    assert f'mirror_controller = `{command}`' in rep.table(report)
+
+
+def test_the_bench_refuses_a_replacement_for_a_node_the_rig_does_not_have(capsys):
+    from trackerpose_ros.cli import main
+
+    assert main(['bench', '--replace', 'no_such_node=python x.py', '--parts', 'offline']) == 2
+    assert '--replace no_such_node: not a node of the rig config' in capsys.readouterr().err

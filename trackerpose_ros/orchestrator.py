@@ -980,7 +980,8 @@ def _split_names(text: str) -> list[str]:
     return [n.strip() for n in text.split(',') if n.strip()]
 
 
-def _replacement(text: str) -> tuple[str, str]:
+def replacement_option(text: str) -> tuple[str, str]:
+    """``--replace NODE=COMMAND`` as ``(node, command)``."""
     name, sep, command = text.partition('=')
     if not sep or not name.strip() or not command.strip():
         raise argparse.ArgumentTypeError(f'{text!r}: expected NODE=COMMAND')
@@ -1009,7 +1010,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                        help='start all but these')
     parser.add_argument('--remote', type=_split_names, default=[], metavar='A,B',
                         help='nodes of the rig running on another host: waited for, not started')
-    parser.add_argument('--replace', type=_replacement, action='append', default=[],
+    parser.add_argument('--replace', type=replacement_option, action='append', default=[],
                         metavar='NODE=COMMAND', help='run COMMAND instead of the node executable')
     parser.add_argument('--compose', nargs='?', const='', action='append', metavar='A,B',
                         help='run nodes A,B in one process (repeat for more groups); alone: '

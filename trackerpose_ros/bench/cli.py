@@ -12,7 +12,7 @@ from pathlib import Path
 from trackerpose_ros.bench import report as rep
 from trackerpose_ros.bench.soak import soak_settings
 from trackerpose_ros.bench.suite import FULL, LAYOUTS, OPTIONAL_PARTS, PARTS, QUICK, run_bench
-from trackerpose_ros.orchestrator import build_config, use_dds_profile
+from trackerpose_ros.orchestrator import build_config, replacement_option, use_dds_profile
 
 
 def _names(text: str) -> tuple[str, ...]:
@@ -44,6 +44,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--scenario', metavar='NAME', help='merge scenarios/NAME.yaml over it')
     parser.add_argument('--set', nargs='+', action='extend', default=[], dest='sets',
                         metavar='NODE.PARAM=VALUE', help='override a rig parameter')
+    parser.add_argument('--replace', type=replacement_option, action='append', default=[],
+                        metavar='NODE=COMMAND',
+                        help='run COMMAND instead of NODE in the rig runs (as trackerpose rig '
+                             '--replace): your own node measured in the rig')
     parser.add_argument('--parts', type=_names, default=PARTS, metavar='A,B',
                         help=f'measure only these (of {",".join(PARTS + OPTIONAL_PARTS)})')
     parser.add_argument('--split', action='store_true',
@@ -82,6 +86,10 @@ def run(args: argparse.Namespace) -> int:
             settings = dataclasses.replace(settings, realtime_duration_s=args.duration)
         soak = soak_settings(args.soak_duration) if args.soak else None
         config = build_config(args.config, args.scenario, args.sets)
+        unknown = [name for name, _ in args.replace if name not in config or name == '/**']
+        if unknown:
+            raise ValueError(f'--replace {unknown[0]}: not a node of the rig config (nodes: '
+                             f'{", ".join(n for n in config if n != "/**")})')
     except (ValueError, FileNotFoundError) as exc:
         print(f'trackerpose bench: error: {exc}', file=sys.stderr)
         return 2
@@ -102,7 +110,7 @@ def run(args: argparse.Namespace) -> int:
     try:
         if soak is not None:
             return _soak(args, config, soak, out_dir, say)
-        report = run_bench(config, settings, out_dir, say)
+        report = run_bench(config, settings, out_dir, say, replace=dict(args.replace))
     finally:
         if lease is not None:
             lease.release()

@@ -46,6 +46,9 @@ def table(report: Mapping[str, Any]) -> str:
     lines = [f'Machine: {m["cpu"]}, {m["cores"]} cores, {m["memory_gib"]} GiB, Linux '
              f'{m["kernel"]}, Python {m["python"]}, rclpy {m["rclpy"]}, numpy {m["numpy"]}, '
              f'{m["rmw"]}; {report["started"]}.', '',
+             *([f'Rig runs with replaced nodes: '
+                f'{", ".join(f"{n} = `{c}`" for n, c in report["replaced"].items())}.', '']
+               if report.get('replaced') else []),
              '| figure | value | load avg (1 min) |', '|---|---|---|']
 
     def row(figure: str, value: str, section: Mapping[str, Any]) -> None:

@@ -102,14 +102,20 @@ def _compose(layout: str) -> list | None:
 
 
 def run_bench(config: Mapping[str, Any], settings: BenchSettings, out_dir: Path,
-              say: Callable[[str], None] = lambda line: None) -> dict[str, Any]:
+              say: Callable[[str], None] = lambda line: None,
+              replace: Mapping[str, str] | None = None) -> dict[str, Any]:
     """Run the parts of ``settings`` in order; the report (JSON-ready, plus the latency
-    samples under the key ``'_samples'`` for the figure)."""
+    samples under the key ``'_samples'`` for the figure).
+
+    ``replace`` (node → command, as ``trackerpose rig --replace``) swaps nodes of the rig runs
+    (``realtime``, ``lockstep``) for the user's own; the hollow graph keeps the rig's shape.
+    """
     out_dir.mkdir(parents=True, exist_ok=True)
     s = settings
+    replace = dict(replace or {})
     report: dict[str, Any] = {'machine': machine(), 'settings': asdict(s),
                               'started': time.strftime('%Y-%m-%d %H:%M:%S %z'),
-                              'nodes': [n for n in config if n != '/**']}
+                              'nodes': [n for n in config if n != '/**'], 'replaced': replace}
     samples: dict[str, list[float]] = {}
     if 'throughput' in s.parts:
         report['throughput'] = _section(
@@ -150,7 +156,8 @@ def run_bench(config: Mapping[str, Any], settings: BenchSettings, out_dir: Path,
         for layout in s.layouts:
             def one(mode=mode, layout=layout, duration=duration):
                 result = rigrun.run_rig(config, out_dir / f'rig_{mode}_{layout}', clock=mode,
-                                        duration_s=duration, compose=_compose(layout), say=say)
+                                        duration_s=duration, compose=_compose(layout),
+                                        replace=replace, say=say)
                 if mode == 'realtime':
                     for topic, values in result.latencies_ms.items():
                         samples[f'rig trigger -> {topic} ({layout})'] = values
