@@ -63,6 +63,8 @@ def test_a_tiny_bench_run_reports_every_field(ros_domain, tmp_path):
             assert rig['cpu_cores'] and all(v is None or v >= 0 for v in rig['cpu_cores'].values())
             assert all(v > 0 for v in rig['peak_rss_mib'].values())
             assert _number(rig['load_avg_1min_before'])
+        assert 'robot_motion+imu_publisher+encoder_publisher+environment_sensors' in \
+            report['hollow_lockstep'][layout]['cpu_cores']
         # Lockstep loses nothing, with or without the computation.
         assert all(loss['lost'] in (0, None)
                    for loss in report['hollow_lockstep'][layout]['topics'].values())

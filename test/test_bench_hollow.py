@@ -69,6 +69,9 @@ def test_the_plan_starts_every_node_once_in_the_rig_layouts_at_the_sensor_rates(
         if layout == 'composed':
             # One process per default compose group, led by the group's first node in config order.
             assert len(plan.replace) == len(DEFAULT_COMPOSE_GROUPS)
+            assert plan.process_name('tracker_head') == \
+                'tracker_head+psd_adc_emulator+mirror_controller+fpga_centroid'
+            assert plan.process_name('trigger_clock') == 'trigger_clock'  # the real one
         else:
             assert not plan.remote and len(plan.replace) == len(HOLLOW_NODES)
         argv = next(iter(plan.replace.values()))

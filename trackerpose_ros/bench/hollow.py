@@ -179,6 +179,14 @@ class HollowRig:
     remote: tuple[str, ...]
     exclude: tuple[str, ...]
 
+    def process_name(self, leader: str) -> str:
+        """The process started as ``leader``'s replacement, named like a composed rig process
+        (``a+b+c``: every node it runs)."""
+        argv = self.replace.get(leader)
+        if argv is None:
+            return leader
+        return '+'.join(a for a in argv[3:] if not a.startswith('--'))
+
 
 def hollow_rig(config: Mapping[str, Any], layout: str) -> HollowRig:
     """The hollow graph of ``config``'s nodes in ``layout`` (``separate``: a process per node;

@@ -145,7 +145,11 @@ def run_bench(config: Mapping[str, Any], settings: BenchSettings, out_dir: Path,
                 if mode == 'realtime' and COMMAND_TOPIC in result.latencies_ms:
                     samples[f'hollow graph trigger -> {COMMAND_TOPIC} ({layout})'] = \
                         result.latencies_ms[COMMAND_TOPIC]
-                return result.as_dict()
+                out = result.as_dict()
+                out['processes'] = [graph.process_name(p) for p in out['processes']]
+                for key in ('cpu_cores', 'peak_rss_mib'):
+                    out[key] = {graph.process_name(p): v for p, v in out[key].items()}
+                return out
             report[f'hollow_{mode}'][layout] = _section(
                 one, say, f'{mode} hollow graph, no computation ({layout})')
     for mode, part, duration in (('realtime', 'realtime', s.realtime_duration_s),
