@@ -18,8 +18,10 @@ import pytest
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import PointStamped, PoseWithCovarianceStamped
+from rcl_interfaces.msg import Log
 from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import FluidPressure, JointState, RelativeHumidity, Temperature
 
 from trackerpose_ros.core.point_uncertainty import PointUncertaintyParams
@@ -66,6 +68,12 @@ class Client:
             lambda msg: self.covariances.__setitem__(stamp_ns(msg.header.stamp), msg), STREAM_QOS)
         self.node.create_subscription(DiagnosticArray, '/diagnostics', self._on_diagnostics,
                                       STATUS_QOS)
+        # The node's log lines (rosout keeps its recent ones for late joiners).
+        self.logs: list[Log] = []
+        self.node.create_subscription(
+            Log, '/rosout', lambda msg: self.logs.append(msg) if msg.name == NAME else None,
+            QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE,
+                       durability=DurabilityPolicy.TRANSIENT_LOCAL))
         self.stamp_ns = 2_000_000_000
 
     def _on_point(self, msg: PointStamped) -> None:
@@ -173,6 +181,11 @@ def test_before_any_reading_points_use_the_nominal_air_and_missing_is_flagged(cl
     assert point.header.frame_id == 'tracker'
     status = client.latest_status(lambda s: 'missing' in s.message, 3.0, 'missing on diagnostics')
     assert status.level == DiagnosticStatus.WARN
+    # In the log, readings not received yet at start-up are news, not a warning.
+    client.until(lambda: any('not received yet' in m.msg for m in client.logs), 5.0,
+                 'the start-up log line')
+    first = next(m for m in client.logs if 'environment readings' in m.msg)
+    assert first.level == Log.INFO and 'temperature, pressure, humidity' in first.msg
 
 
 def test_matches_ciddor_over_the_range_and_keeps_the_direction(client):
@@ -217,6 +230,8 @@ def test_stale_readings_are_flagged_and_the_last_values_kept(client):
     assert ratio_and_direction(client.points[stamp])[0] == pytest.approx(good, abs=2e-8)
     status = client.latest_status(lambda s: 'stale' in s.message, 3.0, 'stale on diagnostics')
     assert status.level == DiagnosticStatus.WARN
+    client.until(lambda: any('stale' in m.msg and m.level == Log.WARN for m in client.logs), 5.0,
+                 'the stale warning in the log')
 
 
 def test_malformed_samples_are_rejected_and_the_node_keeps_going(client):

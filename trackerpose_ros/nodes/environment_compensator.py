@@ -151,6 +151,7 @@ class EnvironmentCompensatorNode(Node):
             self._report(state)
 
     def _report(self, state: dict[str, str]) -> None:
+        starting = self.state is None
         self.state = state
         if not state:
             self.diagnostics.status(OK, 'compensating with fresh readings')
@@ -159,6 +160,12 @@ class EnvironmentCompensatorNode(Node):
         text = ', '.join(f'{q} {s}' for q, s in state.items()) + \
             ' (missing: manual value used; stale: last value kept)'
         self.diagnostics.status(WARN, text)
+        if starting and set(state.values()) == {'missing'}:
+            # Every rig start: the first points come before the first readings (10 Hz, and
+            # in lockstep reading_lag_s behind). Worth a WARN only once readings were expected.
+            self.get_logger().info(f'environment readings: {", ".join(state)} not received yet; '
+                                   'manual values until they arrive')
+            return
         self.get_logger().warning(f'environment readings: {text}')
 
 
