@@ -391,6 +391,8 @@ def test_replacement_commands_are_split_like_a_shell(tmp_path):
     (dict(merge={'/**': {'command': 'x'}}), 'command may only be set per node'),
     (dict(merge={'my_node': {}}), "node 'my_node' has no executable"),
     (dict(duration_s=-1.0), 'must be a positive number'),
+    (dict(pace=1.0), '--pace paces lockstep: it needs --clock lockstep'),
+    (dict(clock='lockstep', pace=-1.0), '--pace -1.0: must be a positive real-time factor'),
 ])
 def test_bad_plans_are_rejected_naming_the_culprit(tmp_path, kwargs, message):
     config = cfg.merge_config(cfg.merge_config({}, ROLE_RIG), kwargs.pop('merge', {}))

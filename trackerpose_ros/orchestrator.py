@@ -137,12 +137,14 @@ def _names(option: str, values: Iterable[str] | None, config: Mapping[str, Any])
 
 def apply_run_options(config: Mapping[str, Any], *, clock: str | None = None,
                       duration_s: float | None = None,
-                      record_dir: str | Path | None = None) -> dict[str, Any]:
-    """``--clock``, ``--duration`` and ``--record`` as config changes."""
+                      record_dir: str | Path | None = None,
+                      pace: float | None = None) -> dict[str, Any]:
+    """``--clock``, ``--duration``, ``--record`` and ``--pace`` as config changes."""
     out = cfg.deep_merge({}, config)
-    if clock is not None or duration_s is not None:
+    if clock is not None or duration_s is not None or pace is not None:
         if TRIGGER_CLOCK not in out:
-            raise ValueError('--clock/--duration need a trigger_clock section in the rig config')
+            raise ValueError('--clock/--duration/--pace need a trigger_clock section in the rig '
+                             'config')
         if clock is not None:
             if clock not in ('realtime', 'lockstep'):
                 raise ValueError(f'--clock {clock!r}: expected realtime or lockstep')
@@ -151,6 +153,13 @@ def apply_run_options(config: Mapping[str, Any], *, clock: str | None = None,
             if not duration_s > 0:
                 raise ValueError(f'--duration {duration_s!r}: must be a positive number of seconds')
             out = set_param(out, TRIGGER_CLOCK, 'duration_s', float(duration_s))
+        if pace is not None:
+            if out[TRIGGER_CLOCK].get(cfg.PARAMS, {}).get('mode', 'realtime') != 'lockstep':
+                raise ValueError('--pace paces lockstep: it needs --clock lockstep (realtime is '
+                                 'paced by trigger_clock.real_time_factor)')
+            if not pace > 0:
+                raise ValueError(f'--pace {pace!r}: must be a positive real-time factor')
+            out = set_param(out, TRIGGER_CLOCK, 'lockstep_max_real_time_factor', float(pace))
     if record_dir is not None:
         out = cfg.deep_merge(out, {BAG_RECORDER: {cfg.PARAMS: {
             'output': str(Path(record_dir).resolve()), 'all_topics': True}}})
@@ -245,7 +254,8 @@ def plan_rig(config: Mapping[str, Any], run_dir: str | Path, *,
              clock: str | None = None, duration_s: float | None = None,
              record_dir: str | Path | None = None,
              extra_trigger_subscribers: int = 0,
-             compose: Sequence[Sequence[str]] | None = None) -> RigPlan:
+             compose: Sequence[Sequence[str]] | None = None,
+             pace: float | None = None) -> RigPlan:
     """Resolve the nodes, their commands and the params file; write ``RUN_DIR/params.yaml``.
 
     Parameters
@@ -264,8 +274,8 @@ def plan_rig(config: Mapping[str, Any], run_dir: str | Path, *,
         orchestrator appends ``--ros-args -r __node:=NAME --params-file FILE``. The parameters
         of the shared section and of the nodes run with their own executable are checked
         against :mod:`trackerpose_ros.schema` first (``ValueError`` naming the parameter).
-    clock, duration_s, record_dir
-        ``--clock``, ``--duration``, ``--record`` (see :func:`apply_run_options`).
+    clock, duration_s, record_dir, pace
+        ``--clock``, ``--duration``, ``--record``, ``--pace`` (see :func:`apply_run_options`).
     extra_trigger_subscribers : int
         ``/rig/trigger`` subscriptions of the caller's own process, added to the trigger clock's
         ``wait_for_subscribers``.
@@ -273,7 +283,7 @@ def plan_rig(config: Mapping[str, Any], run_dir: str | Path, *,
         Run each group in one process (:func:`compose_groups`; ``[]``: the default groups).
     """
     config = apply_run_options(config, clock=clock, duration_s=duration_s,
-                               record_dir=record_dir)
+                               record_dir=record_dir, pace=pace)
     if record_dir is not None and nodes is not None:
         nodes = [*nodes, BAG_RECORDER]
     local = select_nodes(config, nodes, exclude, remote)
@@ -999,6 +1009,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help='merge scenarios/NAME.yaml (or a .yaml path) over it')
     parser.add_argument('--duration', type=float, metavar='S', help='trigger_clock.duration_s')
     parser.add_argument('--clock', choices=('realtime', 'lockstep'), help='trigger_clock.mode')
+    parser.add_argument('--pace', type=float, metavar='F',
+                        help='with --clock lockstep: never faster than F rig seconds per wall '
+                             'second (1 = real time; trigger_clock.lockstep_max_real_time_factor)')
     parser.add_argument('--seed', type=int, metavar='N',
                         help='master seed of every random source (all.seed; default 42)')
     parser.add_argument('--set', nargs='+', action='extend', default=[], dest='sets',
@@ -1074,7 +1087,7 @@ def run(args: argparse.Namespace) -> int:
                         remote=args.remote, commands=dict(args.replace), clock=args.clock,
                         duration_s=args.duration, record_dir=args.record,
                         extra_trigger_subscribers=int(args.summary),
-                        compose=compose_option(args.compose))
+                        compose=compose_option(args.compose), pace=args.pace)
     except (ValueError, FileNotFoundError) as exc:
         print(f'trackerpose rig: error: {exc}', file=sys.stderr)
         return 2

@@ -109,6 +109,12 @@ class TriggerClockParams:
     lockstep_pipeline_triggers: int = param(1, 'triggers a pipelined output may lag behind: '
                                             'its output of t_k must arrive before trigger '
                                             'k+1+this', low=1, high=100000)
+    # Paced lockstep: deterministic and lossless, yet never ahead of the wall clock (for live
+    # views, or nodes of the user's that run on wall-clock timers); where the graph is slower
+    # than the pace, it is plain lockstep.
+    lockstep_max_real_time_factor: float = param(
+        0.0, 'lockstep mode: trigger k not before wall time k / (rate x this) after trigger 0 '
+        '(0 = as fast as the graph answers)', '', low=0.0, high=100.0)
     lockstep_timeout_s: float = param(2.0, 'wall time to wait for the lockstep outputs of one '
                                       'trigger before going on (counted as a stall)', 's',
                                       low=0.001, high=3600.0)

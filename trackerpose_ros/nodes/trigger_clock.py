@@ -3,7 +3,8 @@
 Realtime mode paces trigger k at wall time ``start + k / (rate × real_time_factor)`` from its own
 thread (late triggers are issued at once, so the stamp grid has no holes). Lockstep mode issues
 trigger k+1 only when every ``lockstep_wait_topics`` output stamped ``t_k`` has arrived, so a run
-is deterministic whatever the machine load.
+is deterministic whatever the machine load; with ``lockstep_max_real_time_factor`` > 0 also not
+before ``start + k / (rate × lockstep_max_real_time_factor)`` (paced lockstep).
 """
 
 from __future__ import annotations
@@ -173,12 +174,14 @@ class TriggerClockNode(Node):
             return
         lockstep = self.params.mode == 'lockstep' and self.barrier.topics
         n_triggers = round(self.params.duration_s * self.timing.trigger_rate_hz)
-        wall_period_s = 1.0 / (self.timing.trigger_rate_hz * self.params.real_time_factor)
+        pace = self.params.lockstep_max_real_time_factor if lockstep \
+            else self.params.real_time_factor
+        wall_period_s = 1.0 / (self.timing.trigger_rate_hz * pace) if pace > 0.0 else None
         lag = self.params.lockstep_pipeline_triggers
         start = time.perf_counter()
         k = 0
         while not self.done and (n_triggers == 0 or k < n_triggers):
-            if not lockstep:
+            if wall_period_s is not None:
                 delay = start + k * wall_period_s - time.perf_counter()
                 if delay > 0:
                     time.sleep(delay)
