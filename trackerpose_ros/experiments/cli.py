@@ -7,7 +7,7 @@ import sys
 from pathlib import Path
 
 from trackerpose_ros.experiments.montecarlo import monte_carlo, parse_seeds
-from trackerpose_ros.experiments.registry import experiments, run_all, run_experiment
+from trackerpose_ros.experiments.registry import experiments, run_all, run_many
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -22,6 +22,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     carlo.add_argument('--seeds', type=parse_seeds, default=parse_seeds('1-10'),
                        help="seeds, e.g. '1-20' or '3,7,11' (default 1-10)")
     carlo.add_argument('--jobs', type=int, default=2, help='worker processes (default 2)')
+    for p, jobs in ((run, 1), (every, 2)):
+        p.add_argument('--jobs', type=int, default=jobs,
+                       help='experiments run at a time, each in its own worker process '
+                            f'(default {jobs}; 1: one after the other in this process)')
     for p in (run, every, carlo):
         p.add_argument('--out', type=Path, default=Path('out/experiments'),
                        help='output directory (PNG + JSON per experiment)')
@@ -36,7 +40,7 @@ def run(args: argparse.Namespace) -> int:
             print(f'{name:24s} {exp.description}')
         return 0
     if args.action == 'all':
-        run_all(args.out, args.seed, args.quick)
+        run_all(args.out, args.seed, args.quick, log=_progress, jobs=args.jobs)
         print(f'wrote {args.out}/summary.md')
         return 0
     if args.action == 'montecarlo':
@@ -52,8 +56,11 @@ def run(args: argparse.Namespace) -> int:
     if unknown:
         print(f'unknown experiment(s): {", ".join(unknown)}; known: {", ".join(known)}')
         return 2
-    for name in args.names:
-        record = run_experiment(name, args.out, args.seed, args.quick)
-        print(f'{name}: wrote {args.out}/{name}.json and {", ".join(record["figures"])} '
-              f'in {record["wall_time_s"]:.1f} s')
+    for record in run_many(args.names, args.out, args.seed, args.quick, args.jobs, _progress):
+        print(f'{record["experiment"]}: wrote {args.out}/{record["experiment"]}.json and '
+              f'{", ".join(record["figures"])} in {record["wall_time_s"]:.1f} s')
     return 0
+
+
+def _progress(line: str) -> None:
+    print(line, file=sys.stderr, flush=True)

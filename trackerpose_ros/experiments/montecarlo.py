@@ -13,7 +13,6 @@ from __future__ import annotations
 import json
 import math
 from collections.abc import Callable, Iterable, Mapping
-from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
@@ -21,7 +20,7 @@ from typing import Any
 import numpy as np
 from scipy import stats
 
-from trackerpose_ros.experiments.registry import run_experiment
+from trackerpose_ros.experiments.registry import in_workers, run_experiment
 
 
 @dataclass(frozen=True)
@@ -79,10 +78,10 @@ def summarise(runs: Iterable[Mapping[str, float]]) -> list[QuantityStatistics]:
     return out
 
 
-def _run_one(name: str, out_dir: Path, seed: int, quick: bool) -> tuple[int, dict]:
+def _run_one(name: str, out_dir: Path, seed: int, quick: bool) -> dict:
     import matplotlib
     matplotlib.use('Agg')
-    return seed, run_experiment(name, out_dir / f'seed_{seed}', seed, quick)
+    return run_experiment(name, out_dir / f'seed_{seed}', seed, quick)
 
 
 def run_seeds(name: str, seeds: list[int], out_dir: Path, quick: bool = False, jobs: int = 1,
@@ -90,18 +89,11 @@ def run_seeds(name: str, seeds: list[int], out_dir: Path, quick: bool = False, j
     """Run experiment ``name`` once per seed into ``out_dir/name/seed_S``; records by seed."""
     base = Path(out_dir) / name
     records: dict[int, dict] = {}
-    if jobs <= 1:
-        for i, seed in enumerate(seeds):
-            records[seed] = _run_one(name, base, seed, quick)[1]
-            log(f'{name}: seed {seed} done ({i + 1}/{len(seeds)}, '
-                f'{records[seed]["wall_time_s"]:.1f} s)')
-        return records
-    with ProcessPoolExecutor(max_workers=jobs) as pool:
-        futures = [pool.submit(_run_one, name, base, seed, quick) for seed in seeds]
-        for done, future in enumerate(as_completed(futures), start=1):
-            seed, record = future.result()
-            records[seed] = record
-            log(f'{name}: seed {seed} done ({done}/{len(seeds)}, {record["wall_time_s"]:.1f} s)')
+    calls = [(name, base, seed, quick) for seed in seeds]
+    for (_, _, seed, _), record in in_workers(_run_one, calls, jobs):
+        records[seed] = record
+        log(f'{name}: seed {seed} done ({len(records)}/{len(seeds)}, '
+            f'{record["wall_time_s"]:.1f} s)')
     return records
 
 

@@ -11,7 +11,8 @@ from __future__ import annotations
 import importlib
 import json
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterable, Iterator, Sequence
+from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
@@ -118,14 +119,44 @@ def summary_markdown(records: list[dict]) -> str:
     return '\n'.join(lines) + '\n'
 
 
+def in_workers(fn: Callable[..., Any], calls: Iterable[tuple], jobs: int = 1
+               ) -> Iterator[tuple[tuple, Any]]:
+    """``(args, fn(*args))`` for each ``args`` of ``calls``: in order in this process with
+    ``jobs`` <= 1, else as they complete in ``jobs`` worker processes (each experiment runs on
+    one core; the machine has two). ``fn`` must be importable (a module-level function)."""
+    if jobs <= 1:
+        for args in calls:
+            yield args, fn(*args)
+        return
+    with ProcessPoolExecutor(max_workers=jobs) as pool:
+        futures = {pool.submit(fn, *args): args for args in calls}
+        for future in as_completed(futures):
+            yield futures[future], future.result()
+
+
+def _run_in_worker(name: str, out_dir: Path, seed: int, quick: bool) -> dict:
+    import matplotlib
+    matplotlib.use('Agg')
+    return run_experiment(name, out_dir, seed, quick)
+
+
+def run_many(names: Sequence[str], out_dir: Path, seed: int = 42, quick: bool = False,
+             jobs: int = 1, log: Callable[[str], None] = print) -> list[dict]:
+    """Run the named experiments (``jobs`` at a time); their records in the order of ``names``
+    (every run is seeded, so the numbers do not depend on ``jobs``)."""
+    log(f'experiments: {", ".join(names)}' + (f' ({jobs} at a time)' if jobs > 1 else ''))
+    records = {}
+    for (name, *_), record in in_workers(_run_in_worker,
+                                         [(n, out_dir, seed, quick) for n in names], jobs):
+        records[name] = record
+        log(f'experiment {name}: done in {record["wall_time_s"]:.1f} s '
+            f'({len(records)}/{len(names)})')
+    return [records[n] for n in names]
+
+
 def run_all(out_dir: Path, seed: int = 42, quick: bool = False,
-            log: Callable[[str], None] = print) -> list[dict]:
-    """Run every experiment, then write ``summary.md``."""
-    records = []
-    for name in experiments():
-        log(f'experiment {name} ...')
-        record = run_experiment(name, out_dir, seed, quick)
-        log(f'experiment {name}: done in {record["wall_time_s"]:.1f} s')
-        records.append(record)
+            log: Callable[[str], None] = print, jobs: int = 1) -> list[dict]:
+    """Run every experiment (``jobs`` at a time), then write ``summary.md``."""
+    records = run_many(list(experiments()), out_dir, seed, quick, jobs, log)
     (Path(out_dir) / 'summary.md').write_text(summary_markdown(records))
     return records
