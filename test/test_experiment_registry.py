@@ -63,3 +63,15 @@ def test_the_summary_has_every_comparison_of_every_experiment_in_registry_order(
     assert len(rows) == expected and rows[-1] == \
         '| Table 9 | q | 1 | 1 | agrees | `registry_test_summary` |'
     assert 'psd_z_sensitivity' in experiments()
+
+
+def test_the_cli_runs_named_experiments_and_refuses_unknown_ones(tmp_path, capsys):
+    from trackerpose_ros.cli import main
+
+    assert main(['experiment', 'run', 'psd_z_sensitivity', 'psd_linearity', '--quick',
+                 '--jobs', '2', '--out', str(tmp_path)]) == 0
+    out = capsys.readouterr().out.splitlines()
+    assert [line.split(':')[0] for line in out] == ['psd_z_sensitivity', 'psd_linearity']
+    assert (tmp_path / 'psd_linearity.json').exists() and (tmp_path / 'psd_linearity.png').exists()
+    assert main(['experiment', 'run', 'no_such_experiment', '--out', str(tmp_path)]) == 2
+    assert 'unknown experiment(s): no_such_experiment' in capsys.readouterr().out
