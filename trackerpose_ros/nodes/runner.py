@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import signal
 import sys
+import time
 from collections.abc import Callable
 
 import rclpy
@@ -44,19 +45,31 @@ class StopRequest:
         self.requested = True
 
 
+# How often the spin loop looks at the stop conditions [s of wall time]. Looking after every
+# event cost ~3.5 % of a busy node process's CPU (py-spy: rclpy.ok() and the nodes' done flags,
+# ~3 µs per callback); the stop then waits for at most this, plus the callback in progress.
+CHECK_PERIOD_S = 0.01
+
+
 def spin_until_done(executor: EventsExecutor, nodes: list[Node],
                     stop: StopRequest | None = None) -> None:
     """Spin until shutdown, a stop request, or until a node sets ``done = True`` (e.g. a
-    finished trigger clock)."""
-    while rclpy.ok() and not (stop is not None and stop.requested) \
-            and not any(getattr(n, 'done', False) for n in nodes):
+    finished trigger clock); the conditions are looked at every ``CHECK_PERIOD_S``."""
+    clock = time.monotonic
+    next_check = clock()
+    while True:
+        if clock() >= next_check:
+            if not rclpy.ok() or (stop is not None and stop.requested) \
+                    or any(getattr(n, 'done', False) for n in nodes):
+                return
+            next_check = clock() + CHECK_PERIOD_S
         try:
             executor.spin_once(timeout_sec=0.1)
         except RCLError:
             # SIGINT shut the context down while a queued callback was still publishing.
             if rclpy.ok():
                 raise
-            break
+            return
 
 
 def run_nodes(factories: list[tuple[str, Callable[[], Node]]],
