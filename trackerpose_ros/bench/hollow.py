@@ -206,9 +206,9 @@ def hollow_rig(config: Mapping[str, Any], layout: str) -> HollowRig:
                          ('encoder_publisher', ('/joint_states',)),
                          ('environment_sensors', tuple(name for name, _ in ENV))):
         if node in names:
-            groups = node_parameters(config, node)
-            rate_hz = next(g.rate_hz for g in groups.values() if hasattr(g, 'rate_hz'))
-            n = TriggerClock(groups[RigTiming]).decimation(rate_hz)
+            params = node_parameters(config, node)
+            rate_hz = next(g.rate_hz for g in params.values() if hasattr(g, 'rate_hz'))
+            n = TriggerClock(params[RigTiming]).decimation(rate_hz)
             every += [f'--every={topic}={n}' for topic in topics]
     groups = [[n] for n in names] if layout == 'separate' else \
         [g for g in ([n for n in names if n in group] for group in DEFAULT_COMPOSE_GROUPS) if g]
