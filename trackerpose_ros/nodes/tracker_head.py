@@ -234,7 +234,8 @@ class TrackerHeadNode(Node):
                 text = (f'{100 * share.share:.0f} % of the commands of the last second came '
                         f'after their {self.pipeline.latency_triggers} trigger periods: the '
                         'graph is not keeping up with this trigger rate here and the loop is '
-                        'likely to lose the spot; use --clock lockstep or a lower '
+                        'likely to lose the spot; use --clock lockstep --pace 1 (lossless, '
+                        'never ahead of the wall clock) or a lower '
                         'trigger_clock.real_time_factor (README: Performance)')
                 self.get_logger().warning(text)
                 self.diagnostics.alarm('late_commands', text)
