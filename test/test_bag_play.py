@@ -23,6 +23,7 @@ from test_msgs.msg import Arrays, BasicTypes
 
 from trackerpose_ros.bag.player import PlaybackClock
 from trackerpose_ros.bag.writer import BagWriter
+from trackerpose_ros.nodes.qos import MATCH_SETTLE_S
 
 BAGS = Path(__file__).resolve().parent / 'fixtures' / 'bags'  # from shared/bags
 T0_NS = 1_000_000_000_000
@@ -72,6 +73,10 @@ def _ready(graph: Graph, *topics: str) -> None:
                 f'player publishers on {topics}')
     graph.until(lambda: all(s.get_publisher_count() for s in graph.node.subscriptions), 20,
                 'subscriptions matched')
+    # We see the player matched a few ms before its writers have matched us, and a writer
+    # sends nothing to a reader it has not matched yet: let that happen before playing.
+    settled = time.monotonic() + MATCH_SETTLE_S
+    graph.until(lambda: time.monotonic() >= settled, 5, 'the match to settle')
 
 
 def _finish(graph: Graph, player: subprocess.Popen) -> str:
