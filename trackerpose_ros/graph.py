@@ -42,6 +42,31 @@ NODE_SPECS: tuple[NodeSpec, ...] = (
 )
 
 NODE_NAMES = tuple(spec.name for spec in NODE_SPECS)
+
+# Every topic of the rig and its type (CONTRACT.md and the README's contract extensions), so a
+# listener can subscribe before the publishers exist.
+TOPIC_TYPES: dict[str, str] = {
+    '/clock': 'rosgraph_msgs/msg/Clock',
+    '/rig/trigger': 'sensor_msgs/msg/TimeReference',
+    '/rig/truth/odom': 'nav_msgs/msg/Odometry',
+    '/rig/truth/head': 'sensor_msgs/msg/JointState',
+    '/imu/data': 'sensor_msgs/msg/Imu',
+    '/joint_states': 'sensor_msgs/msg/JointState',
+    '/psd/adc': 'sensor_msgs/msg/Image',
+    '/psd/centroid': 'geometry_msgs/msg/PointStamped',
+    '/tracker/head/command': 'sensor_msgs/msg/JointState',
+    '/tracker/head/joint_states': 'sensor_msgs/msg/JointState',
+    '/tracker/status': 'diagnostic_msgs/msg/DiagnosticArray',
+    '/tracker/spherical': 'sensor_msgs/msg/JointState',
+    '/tracker/point': 'geometry_msgs/msg/PointStamped',
+    '/tracker/point_cov': 'geometry_msgs/msg/PoseWithCovarianceStamped',
+    '/env/temperature': 'sensor_msgs/msg/Temperature',
+    '/env/pressure': 'sensor_msgs/msg/FluidPressure',
+    '/env/humidity': 'sensor_msgs/msg/RelativeHumidity',
+    '/env/illuminance': 'sensor_msgs/msg/Illuminance',
+    '/fusion/odom': 'nav_msgs/msg/Odometry',
+    '/diagnostics': 'diagnostic_msgs/msg/DiagnosticArray',
+}
 TRIGGER_CLOCK = 'trigger_clock'
 
 

@@ -26,32 +26,32 @@ from rclpy.node import Node
 
 from trackerpose_ros.bag.loadgen import sample, set_stamp, stamp_of
 from trackerpose_ros.bag.msgtypes import message_class
+from trackerpose_ros.bench.rigrun import rig_timing, topic_plan
 from trackerpose_ros.cdr import header_stamp_ns
 from trackerpose_ros.config import SHARED, deep_merge
-from trackerpose_ros.core.clock import RigTiming, TriggerClock
-from trackerpose_ros.graph import TRIGGER_CLOCK
+from trackerpose_ros.core.clock import TriggerClock
+from trackerpose_ros.core.distance_modes import DistanceModeParams
+from trackerpose_ros.graph import TOPIC_TYPES, TRIGGER_CLOCK
+from trackerpose_ros.nodes.encoder_publisher import JOINT_NAMES
+from trackerpose_ros.nodes.environment_compensator import READINGS
 from trackerpose_ros.nodes.qos import COMMAND_QOS, STATUS_QOS, STREAM_QOS, TRIGGER_QOS
 from trackerpose_ros.nodes.runner import run_nodes
-from trackerpose_ros.orchestrator import DEFAULT_COMPOSE_GROUPS
-from trackerpose_ros.schema import node_parameters
+from trackerpose_ros.nodes.tracker_head import AXES, SPHERICAL, StatusMessage
+from trackerpose_ros.orchestrator import compose_groups
 
 TRIGGER = '/rig/trigger'
 QOS = {'stream': STREAM_QOS, 'status': STATUS_QOS, 'command': COMMAND_QOS}
-JOINTS = 'sensor_msgs/msg/JointState'
-POINT = 'geometry_msgs/msg/PointStamped'
-ODOMETRY = 'nav_msgs/msg/Odometry'
-STATUS = 'diagnostic_msgs/msg/DiagnosticArray'
-ENV = (('/env/temperature', 'sensor_msgs/msg/Temperature'),
-       ('/env/pressure', 'sensor_msgs/msg/FluidPressure'),
-       ('/env/humidity', 'sensor_msgs/msg/RelativeHumidity'),
-       ('/env/illuminance', 'sensor_msgs/msg/Illuminance'))
+ENV_TOPICS = tuple(topic for _, topic, _, _ in READINGS)
 
 
 @dataclass(frozen=True)
 class Topic:
     name: str
-    msgtype: str
     qos: str = 'stream'
+
+    @property
+    def msgtype(self) -> str:
+        return TOPIC_TYPES[self.name]
 
 
 @dataclass(frozen=True)
@@ -70,55 +70,46 @@ class HollowSpec:
 
 # From the nodes' create_publisher / create_subscription calls (trackerpose_ros/nodes/).
 HOLLOW_NODES: dict[str, HollowSpec] = {
-    'robot_motion': HollowSpec(on_trigger=(Topic('/rig/truth/odom', ODOMETRY),)),
+    'robot_motion': HollowSpec(on_trigger=(Topic('/rig/truth/odom'),)),
     'tracker_head': HollowSpec(
-        inputs=(Topic('/tracker/head/command', JOINTS, 'command'), Topic('/psd/centroid', POINT)),
-        on_trigger=(Topic('/rig/truth/head', JOINTS), Topic('/tracker/head/joint_states', JOINTS)),
-        on_input={'/psd/centroid': (Topic('/tracker/status', STATUS),
-                                    Topic('/tracker/spherical', JOINTS))}),
+        inputs=(Topic('/tracker/head/command', 'command'), Topic('/psd/centroid')),
+        on_trigger=(Topic('/rig/truth/head'), Topic('/tracker/head/joint_states')),
+        on_input={'/psd/centroid': (Topic('/tracker/status'), Topic('/tracker/spherical'))}),
     'psd_adc_emulator': HollowSpec(
-        inputs=(Topic('/rig/truth/head', JOINTS),),
-        on_input={'/rig/truth/head': (Topic('/psd/adc', 'sensor_msgs/msg/Image'),)}),
+        inputs=(Topic('/rig/truth/head'),),
+        on_input={'/rig/truth/head': (Topic('/psd/adc'),)}),
     'fpga_centroid': HollowSpec(
-        inputs=(Topic('/psd/adc', 'sensor_msgs/msg/Image'),),
-        on_input={'/psd/adc': (Topic('/psd/centroid', POINT),)}),
+        inputs=(Topic('/psd/adc'),), on_input={'/psd/adc': (Topic('/psd/centroid'),)}),
     'mirror_controller': HollowSpec(
-        inputs=(Topic('/psd/centroid', POINT), Topic('/tracker/head/joint_states', JOINTS),
-                Topic('/tracker/spherical', JOINTS), Topic('/fusion/odom', ODOMETRY)),
-        on_input={'/psd/centroid': (Topic('/tracker/head/command', JOINTS),)}),
-    'imu_publisher': HollowSpec(on_trigger=(Topic('/imu/data', 'sensor_msgs/msg/Imu'),)),
-    'encoder_publisher': HollowSpec(on_trigger=(Topic('/joint_states', JOINTS),)),
+        inputs=(Topic('/psd/centroid'), Topic('/tracker/head/joint_states'),
+                Topic('/tracker/spherical'), Topic('/fusion/odom')),
+        on_input={'/psd/centroid': (Topic('/tracker/head/command'),)}),
+    'imu_publisher': HollowSpec(on_trigger=(Topic('/imu/data'),)),
+    'encoder_publisher': HollowSpec(on_trigger=(Topic('/joint_states'),)),
     'environment_sensors': HollowSpec(
-        on_trigger=tuple(Topic(name, msgtype, 'status') for name, msgtype in ENV)),
+        on_trigger=tuple(Topic(name, 'status') for name in ENV_TOPICS)),
     'environment_compensator': HollowSpec(
-        inputs=(Topic('/tracker/spherical', JOINTS),
-                *(Topic(name, msgtype, 'status') for name, msgtype in ENV)),
-        on_input={'/tracker/spherical': (
-            Topic('/tracker/point', POINT),
-            Topic('/tracker/point_cov', 'geometry_msgs/msg/PoseWithCovarianceStamped'))}),
+        inputs=(Topic('/tracker/spherical'), *(Topic(name, 'status') for name in ENV_TOPICS)),
+        on_input={'/tracker/spherical': (Topic('/tracker/point'),
+                                         Topic('/tracker/point_cov'))}),
     'ekf_fusion': HollowSpec(
-        inputs=(Topic('/tracker/point', POINT), Topic('/tracker/status', STATUS),
-                Topic('/imu/data', 'sensor_msgs/msg/Imu'), Topic('/joint_states', JOINTS)),
-        on_trigger=(Topic('/fusion/odom', ODOMETRY),)),
+        inputs=(Topic('/tracker/point'), Topic('/tracker/status'), Topic('/imu/data'),
+                Topic('/joint_states')),
+        on_trigger=(Topic('/fusion/odom'),)),
 }
-# Joints per JointState topic, as the rig fills them (CONTRACT.md).
-JOINT_COUNTS = {'/tracker/spherical': 3, '/joint_states': 6}
+# The joints of each JointState topic, as the nodes name them (CONTRACT.md); the others: AXES.
+JOINTS = {'/tracker/spherical': SPHERICAL, '/joint_states': JOINT_NAMES}
 
 
 def rig_sized(topic: Topic):
-    """A message of ``topic``'s type with the rig's sizes (4 × 16 ADC block, joint counts, the
-    tracker's four status values)."""
+    """A message of ``topic``'s type with the rig's sizes (the 4 × 16 ADC block, the nodes'
+    joint names, tracker_head's own status message)."""
+    if topic.msgtype == 'diagnostic_msgs/msg/DiagnosticArray':
+        return StatusMessage(DistanceModeParams().mode).msg
     msg = sample(topic.msgtype)
-    if topic.msgtype == JOINTS:
-        n = JOINT_COUNTS.get(topic.name, 2)
-        msg.name, msg.position = msg.name[:n], msg.position[:n]
-    elif topic.msgtype == STATUS:
-        status = message_class('diagnostic_msgs/msg/DiagnosticStatus')(
-            name='tracker_head: sample', hardware_id='laser_tracker', message='OK')
-        pair = message_class('diagnostic_msgs/msg/KeyValue')
-        status.values = [pair(key=k, value='0') for k in ('status_code', 'tracker_state',
-                                                          'distance_mode', 'distance_phase')]
-        msg.status = [status]
+    if topic.msgtype == 'sensor_msgs/msg/JointState':
+        names = JOINTS.get(topic.name, AXES)
+        msg.name, msg.position = list(names), [0.0] * len(names)
     return msg
 
 
@@ -201,17 +192,12 @@ def hollow_rig(config: Mapping[str, Any], layout: str) -> HollowRig:
     names = [n for n in config if n in HOLLOW_NODES]
     exclude = tuple(n for n in config if n not in HOLLOW_NODES and n not in (SHARED,
                                                                             TRIGGER_CLOCK))
-    every = []
-    for node, topics in (('imu_publisher', ('/imu/data',)),
-                         ('encoder_publisher', ('/joint_states',)),
-                         ('environment_sensors', tuple(name for name, _ in ENV))):
-        if node in names:
-            params = node_parameters(config, node)
-            rate_hz = next(g.rate_hz for g in params.values() if hasattr(g, 'rate_hz'))
-            n = TriggerClock(params[RigTiming]).decimation(rate_hz)
-            every += [f'--every={topic}={n}' for topic in topics]
-    groups = [[n] for n in names] if layout == 'separate' else \
-        [g for g in ([n for n in names if n in group] for group in DEFAULT_COMPOSE_GROUPS) if g]
+    # The sensors' decimations, from the rates the bench's listener checks the grid with.
+    clock = TriggerClock(rig_timing(config))
+    decimations = {topic: clock.decimation(rate_hz)
+                   for topic, rate_hz in topic_plan(config, names).items() if rate_hz is not None}
+    every = [f'--every={topic}={n}' for topic, n in decimations.items() if n > 1]
+    groups = compose_groups([] if layout == 'composed' else None, names, names)
     groups += [[n] for n in names if not any(n in g for g in groups)]
     merged = deep_merge(config, {n: {'samples_trigger': HOLLOW_NODES[n].samples_trigger}
                                  for n in names})

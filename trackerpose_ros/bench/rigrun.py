@@ -23,6 +23,7 @@ from trackerpose_ros.bench.procstat import ProcSampler
 from trackerpose_ros.bench.stats import Distribution, distribution
 from trackerpose_ros.core.clock import RigTiming, TriggerClock
 from trackerpose_ros.core.params import from_mapping
+from trackerpose_ros.graph import TOPIC_TYPES
 from trackerpose_ros.orchestrator import TRIGGER_TOPIC, Rig, RosSession, plan_rig
 
 SETTLE_TRIGGERS = 100
@@ -49,25 +50,6 @@ GRID_TOPICS: dict[str, tuple[str, str | None]] = {
 COUNTED_TOPICS: dict[str, str] = {
     '/tracker/spherical': 'tracker_head',
     '/tracker/point': 'environment_compensator',
-}
-TYPES = {
-    TRIGGER_TOPIC: 'sensor_msgs/msg/TimeReference',
-    '/rig/truth/odom': 'nav_msgs/msg/Odometry',
-    '/rig/truth/head': 'sensor_msgs/msg/JointState',
-    '/tracker/head/joint_states': 'sensor_msgs/msg/JointState',
-    '/tracker/status': 'diagnostic_msgs/msg/DiagnosticArray',
-    '/psd/adc': 'sensor_msgs/msg/Image',
-    '/psd/centroid': 'geometry_msgs/msg/PointStamped',
-    '/tracker/head/command': 'sensor_msgs/msg/JointState',
-    '/fusion/odom': 'nav_msgs/msg/Odometry',
-    '/imu/data': 'sensor_msgs/msg/Imu',
-    '/joint_states': 'sensor_msgs/msg/JointState',
-    '/env/temperature': 'sensor_msgs/msg/Temperature',
-    '/env/pressure': 'sensor_msgs/msg/FluidPressure',
-    '/env/humidity': 'sensor_msgs/msg/RelativeHumidity',
-    '/env/illuminance': 'sensor_msgs/msg/Illuminance',
-    '/tracker/spherical': 'sensor_msgs/msg/JointState',
-    '/tracker/point': 'geometry_msgs/msg/PointStamped',
 }
 # Latencies the bench reports: trigger → the loop's command, the fused pose, and the centroid
 # (the control path up to the controller's input).
@@ -157,7 +139,9 @@ def _has_shared(config: Mapping[str, Any], name: str) -> bool:
     return name in config.get(cfg.SHARED, {}).get(cfg.PARAMS, {})
 
 
-def _timing(config: Mapping[str, Any]) -> RigTiming:
+def rig_timing(config: Mapping[str, Any]) -> RigTiming:
+    """The trigger grid of a rig config (its shared ``seed``, ``trigger_rate_hz``,
+    ``start_time_s``)."""
     shared = config.get(cfg.SHARED, {}).get(cfg.PARAMS, {})
     return from_mapping(RigTiming, {k: shared[k] for k in ('seed', 'trigger_rate_hz',
                                                            'start_time_s') if k in shared})
@@ -177,13 +161,13 @@ def run_rig(config: Mapping[str, Any], run_dir: Path, *, clock: str, duration_s:
     plan = plan_rig(config, run_dir, nodes=nodes, exclude=exclude, commands=replace,
                     remote=remote, clock=clock, duration_s=duration_s,
                     extra_trigger_subscribers=1, compose=compose)
-    timing = _timing(plan.config)
+    timing = rig_timing(plan.config)
     topics = topic_plan(plan.config, [*(n for launch in plan.launches for n in launch.nodes),
                                       *plan.remote])
     session = RosSession('trackerpose_bench')
     sampler = ProcSampler()
     try:
-        listener = StampListener(session, {t: TYPES[t] for t in topics})
+        listener = StampListener(session, {t: TOPIC_TYPES[t] for t in topics})
         listener.start()
         rig = Rig(plan, session=session, startup_timeout_s=startup_timeout_s)
         started = time.perf_counter()

@@ -31,9 +31,10 @@ import numpy as np
 
 from trackerpose_ros import config as cfg
 from trackerpose_ros.bench.procstat import PROC, children_map, descendants
-from trackerpose_ros.bench.rigrun import SETTLE_TRIGGERS, TYPES, _timing, topic_plan
+from trackerpose_ros.bench.rigrun import SETTLE_TRIGGERS, rig_timing, topic_plan
 from trackerpose_ros.cdr import header_stamp_ns
 from trackerpose_ros.core.clock import TriggerClock
+from trackerpose_ros.graph import TOPIC_TYPES
 from trackerpose_ros.orchestrator import Rig, RosSession, message_class, plan_rig
 
 SOAK_REAL_TIME_FACTOR = 0.25
@@ -113,7 +114,7 @@ class GridListener:
         qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
                          reliability=ReliabilityPolicy.RELIABLE)
         for topic in self._topics:
-            self.session.node.create_subscription(message_class(TYPES[topic]), topic,
+            self.session.node.create_subscription(message_class(TOPIC_TYPES[topic]), topic,
                                                   self._callback(topic), qos, raw=True)
 
     def _callback(self, topic: str) -> Callable[[bytes], None]:
@@ -198,7 +199,7 @@ def run_soak(config: Mapping[str, Any], out_dir: Path, settings: SoakSettings,
         config = cfg.apply_set(config, [f'trigger_clock.real_time_factor='
                                         f'{SOAK_REAL_TIME_FACTOR}'])
     rtf = float(cfg.get_param(config, 'trigger_clock', 'real_time_factor'))
-    timing = _timing(config)
+    timing = rig_timing(config)
     rig_duration_s = settings.duration_s * rtf if settings.clock == 'realtime' else 0.0
     plan = plan_rig(config, out_dir / 'soak_rig', clock=settings.clock,
                     duration_s=rig_duration_s or None,

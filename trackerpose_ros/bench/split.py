@@ -40,19 +40,13 @@ from trackerpose_ros.bench.listener import trigger_latencies_ms
 from trackerpose_ros.bench.netns import HostPair
 from trackerpose_ros.bench.stats import distribution
 from trackerpose_ros.core.clock import TriggerClockParams
+from trackerpose_ros.graph import TOPIC_TYPES
 from trackerpose_ros.orchestrator import TRIGGER_CLOCK, TRIGGER_TOPIC, apply_run_options
 from trackerpose_ros.wiring import wire_trigger_clock
 
 HOST_B = ('ekf_fusion', 'mirror_controller')
 DISCOVERY = ('multicast', 'static')
 LATENCY_TOPICS = ('/tracker/head/command', '/fusion/odom')
-TYPES = {TRIGGER_TOPIC: 'sensor_msgs/msg/TimeReference',
-         '/tracker/head/command': 'sensor_msgs/msg/JointState',
-         '/fusion/odom': 'nav_msgs/msg/Odometry',
-         '/psd/centroid': 'geometry_msgs/msg/PointStamped',
-         '/tracker/point': 'geometry_msgs/msg/PointStamped',
-         '/tracker/spherical': 'sensor_msgs/msg/JointState',
-         '/env/temperature': 'sensor_msgs/msg/Temperature'}
 READY_TIMEOUT_S = 30.0
 STOP_TIMEOUT_S = 10.0
 
@@ -200,8 +194,8 @@ def run_hosts(config: Mapping[str, Any], run_dir: Path, *, clock: str, duration_
     clock : str
         ``'lockstep'`` or ``'realtime'``.
     topics : names
-        Captured in namespace A (types from :data:`TYPES`); with ``/rig/trigger`` the trigger
-        clock waits for the capture's subscription too.
+        Captured in namespace A (types from ``graph.TOPIC_TYPES``); with ``/rig/trigger`` the
+        trigger clock waits for the capture's subscription too.
     host_b : names
         Nodes run in namespace B; empty: the whole rig in A (single host).
     discovery : str
@@ -226,7 +220,7 @@ def run_hosts(config: Mapping[str, Any], run_dir: Path, *, clock: str, duration_
     capture = [sys.executable, '-m', 'trackerpose_ros.bench.capture', '--out',
                str(capture_file), *(['--raw'] if keep_raw else []),
                *(['--count', str(n_triggers)] if clock == 'lockstep' else []),
-               *(f'{t}={TYPES[t]}' for t in topics)]
+               *(f'{t}={TOPIC_TYPES[t]}' for t in topics)]
     extra = int(TRIGGER_TOPIC in topics)
     rig_a = [*rig, '--duration', f'{duration_s:g}', '--run-dir', str(run_dir / 'rig_a'),
              '--nodes', ','.join(host_a), '--discovery-range', 'subnet' if split and

@@ -17,31 +17,12 @@ from typing import Any
 
 import numpy as np
 
+from trackerpose_ros.graph import TOPIC_TYPES
 from trackerpose_ros.orchestrator import TRIGGER_TOPIC, RosSession, message_class
 
 NS_PER_S = 1_000_000_000
 TRUTH_TOPIC = '/rig/truth/odom'
 
-# Types of the CONTRACT.md topics, so they can be subscribed before their publishers exist.
-CONTRACT_TYPES = {
-    '/clock': 'rosgraph_msgs/msg/Clock',
-    TRIGGER_TOPIC: 'sensor_msgs/msg/TimeReference',
-    TRUTH_TOPIC: 'nav_msgs/msg/Odometry',
-    '/imu/data': 'sensor_msgs/msg/Imu',
-    '/joint_states': 'sensor_msgs/msg/JointState',
-    '/psd/adc': 'sensor_msgs/msg/Image',
-    '/psd/centroid': 'geometry_msgs/msg/PointStamped',
-    '/tracker/spherical': 'sensor_msgs/msg/JointState',
-    '/tracker/point': 'geometry_msgs/msg/PointStamped',
-    '/env/temperature': 'sensor_msgs/msg/Temperature',
-    '/env/pressure': 'sensor_msgs/msg/FluidPressure',
-    '/env/humidity': 'sensor_msgs/msg/RelativeHumidity',
-    '/env/illuminance': 'sensor_msgs/msg/Illuminance',
-    '/tracker/head/command': 'sensor_msgs/msg/JointState',
-    '/tracker/head/joint_states': 'sensor_msgs/msg/JointState',
-    '/fusion/odom': 'nav_msgs/msg/Odometry',
-    '/diagnostics': 'diagnostic_msgs/msg/DiagnosticArray',
-}
 
 
 @dataclass(frozen=True)
@@ -171,7 +152,7 @@ class Probe:
         if topic in self._messages:
             return
         if msg_type is None:
-            msg_type = CONTRACT_TYPES.get(topic) or self._type_from_graph(topic, self.timeout_s)
+            msg_type = TOPIC_TYPES.get(topic) or self._type_from_graph(topic, self.timeout_s)
         if reliable is None:
             reliable = self._publishers_reliable(topic)
         cls = message_class(msg_type) if isinstance(msg_type, str) else msg_type
