@@ -20,7 +20,7 @@ from typing import Any
 import numpy as np
 from scipy import stats
 
-from trackerpose_ros.experiments.registry import in_workers, run_experiment
+from trackerpose_ros.experiments.registry import in_workers, run_in_worker
 
 
 @dataclass(frozen=True)
@@ -78,19 +78,13 @@ def summarise(runs: Iterable[Mapping[str, float]]) -> list[QuantityStatistics]:
     return out
 
 
-def _run_one(name: str, out_dir: Path, seed: int, quick: bool) -> dict:
-    import matplotlib
-    matplotlib.use('Agg')
-    return run_experiment(name, out_dir / f'seed_{seed}', seed, quick)
-
-
 def run_seeds(name: str, seeds: list[int], out_dir: Path, quick: bool = False, jobs: int = 1,
               log: Callable[[str], None] = print) -> dict[int, dict]:
     """Run experiment ``name`` once per seed into ``out_dir/name/seed_S``; records by seed."""
     base = Path(out_dir) / name
     records: dict[int, dict] = {}
-    calls = [(name, base, seed, quick) for seed in seeds]
-    for (_, _, seed, _), record in in_workers(_run_one, calls, jobs):
+    calls = [(name, base / f'seed_{seed}', seed, quick) for seed in seeds]
+    for (_, _, seed, _), record in in_workers(run_in_worker, calls, jobs):
         records[seed] = record
         log(f'{name}: seed {seed} done ({len(records)}/{len(seeds)}, '
             f'{record["wall_time_s"]:.1f} s)')

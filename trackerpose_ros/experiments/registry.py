@@ -134,7 +134,8 @@ def in_workers(fn: Callable[..., Any], calls: Iterable[tuple], jobs: int = 1
             yield futures[future], future.result()
 
 
-def _run_in_worker(name: str, out_dir: Path, seed: int, quick: bool) -> dict:
+def run_in_worker(name: str, out_dir: Path, seed: int, quick: bool) -> dict:
+    """:func:`run_experiment` in a worker process (figures with matplotlib's Agg backend)."""
     import matplotlib
     matplotlib.use('Agg')
     return run_experiment(name, out_dir, seed, quick)
@@ -146,7 +147,7 @@ def run_many(names: Sequence[str], out_dir: Path, seed: int = 42, quick: bool = 
     (every run is seeded, so the numbers do not depend on ``jobs``)."""
     log(f'experiments: {", ".join(names)}' + (f' ({jobs} at a time)' if jobs > 1 else ''))
     records = {}
-    for (name, *_), record in in_workers(_run_in_worker,
+    for (name, *_), record in in_workers(run_in_worker,
                                          [(n, out_dir, seed, quick) for n in names], jobs):
         records[name] = record
         log(f'experiment {name}: done in {record["wall_time_s"]:.1f} s '
