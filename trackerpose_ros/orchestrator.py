@@ -501,6 +501,30 @@ class TopicStats:
         return (self.count - 1) / (span[1] - span[0])
 
 
+def unmatched_subscriptions(node: Any, subscriptions: Iterable[Any], listener: str) -> list[str]:
+    """The ``subscriptions`` of ``node`` that have not yet matched every publisher of their topic
+    in the graph that they can match (a reliable reader matches no best-effort writer).
+
+    Call on the node's executor thread. A subscription matched late misses what was published
+    before: a rig started before an outside listener has matched (the trigger clock waits only
+    for its own subscribers) loses the listener the first samples, and a short lockstep run
+    can be over by then. ``listener`` names who waits, in the returned descriptions.
+    """
+    from rclpy.qos import ReliabilityPolicy
+
+    waiting = []
+    for subscription in subscriptions:
+        topic = subscription.topic_name
+        reliable = subscription.qos_profile.reliability == ReliabilityPolicy.RELIABLE
+        published = sum(not reliable or info.qos_profile.reliability == ReliabilityPolicy.RELIABLE
+                        for info in node.get_publishers_info_by_topic(topic))
+        matched = subscription.get_publisher_count()
+        if matched < published:
+            waiting.append(f'{topic} ({matched} of {published} publishers matched by the '
+                           f'{listener})')
+    return waiting
+
+
 class TopicCounter:
     """Counts the messages of every topic in the graph with raw subscriptions (no deserialising).
 
@@ -551,11 +575,7 @@ class TopicCounter:
         (call on the session thread). Discovers new topics first, so a rig that waits for an
         empty list counts every message of the nodes that are up from the first one."""
         self._discover()
-        node = self.session.node
-        return [f'{subscription.topic_name} (summary not matched with its publishers yet)'
-                for subscription in self._subscriptions
-                if subscription.get_publisher_count() < node.count_publishers(
-                    subscription.topic_name)]
+        return unmatched_subscriptions(self.session.node, self._subscriptions, 'topic summary')
 
     def stop(self) -> None:
         """Stop counting: the subscriptions go, so a later rig in the same session is not heard

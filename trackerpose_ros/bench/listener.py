@@ -15,7 +15,12 @@ from collections.abc import Mapping
 import numpy as np
 
 from trackerpose_ros.cdr import header_stamp_ns
-from trackerpose_ros.orchestrator import TRIGGER_TOPIC, RosSession, message_class
+from trackerpose_ros.orchestrator import (
+    TRIGGER_TOPIC,
+    RosSession,
+    message_class,
+    unmatched_subscriptions,
+)
 
 
 class StampListener:
@@ -26,6 +31,7 @@ class StampListener:
         self.topics = dict(topics)
         self._depth = depth
         self._series: dict[str, tuple[list[int], list[int]]] = {t: ([], []) for t in topics}
+        self._subscriptions: list = []
         self._lock = threading.Lock()
 
     def start(self) -> None:
@@ -39,8 +45,14 @@ class StampListener:
                          reliability=ReliabilityPolicy.RELIABLE)
         for topic, type_name in self.topics.items():
             stamps, times = self._series[topic]
-            self.session.node.create_subscription(
-                message_class(type_name), topic, self._callback(stamps, times), qos, raw=True)
+            self._subscriptions.append(self.session.node.create_subscription(
+                message_class(type_name), topic, self._callback(stamps, times), qos, raw=True))
+
+    def unmatched(self) -> list[str]:
+        """Topics whose publishers in the graph this listener has not matched yet (call on the
+        session thread; ``run_rig`` gives it to the rig, which starts the trigger clock only
+        once it is empty, so the listener misses no first samples)."""
+        return unmatched_subscriptions(self.session.node, self._subscriptions, 'bench listener')
 
     @staticmethod
     def _callback(stamps: list[int], times: list[int]):

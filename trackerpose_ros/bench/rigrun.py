@@ -169,7 +169,8 @@ def run_rig(config: Mapping[str, Any], run_dir: Path, *, clock: str, duration_s:
     try:
         listener = StampListener(session, {t: TOPIC_TYPES[t] for t in topics})
         listener.start()
-        rig = Rig(plan, session=session, startup_timeout_s=startup_timeout_s)
+        rig = Rig(plan, session=session, listening=listener.unmatched,
+                  startup_timeout_s=startup_timeout_s)
         started = time.perf_counter()
         own_cpu = [(time.perf_counter(), time.process_time())]
         try:

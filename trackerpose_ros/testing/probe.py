@@ -18,7 +18,12 @@ from typing import Any
 import numpy as np
 
 from trackerpose_ros.graph import TOPIC_TYPES
-from trackerpose_ros.orchestrator import TRIGGER_TOPIC, RosSession, message_class
+from trackerpose_ros.orchestrator import (
+    TRIGGER_TOPIC,
+    RosSession,
+    message_class,
+    unmatched_subscriptions,
+)
 
 NS_PER_S = 1_000_000_000
 TRUTH_TOPIC = '/rig/truth/odom'
@@ -182,19 +187,8 @@ class Probe:
         whose QoS this subscription cannot match (best effort, for a reliable probe) are not
         waited for.
         """
-        from rclpy.qos import ReliabilityPolicy
-
-        waiting = []
-        for topic, subscription in self._subscriptions.items():
-            reliable = subscription.qos_profile.reliability == ReliabilityPolicy.RELIABLE
-            published = sum(
-                not reliable or info.qos_profile.reliability == ReliabilityPolicy.RELIABLE
-                for info in self.session.node.get_publishers_info_by_topic(topic))
-            matched = subscription.get_publisher_count()
-            if matched < published:
-                waiting.append(f'{topic} ({matched} of {published} publishers matched by the '
-                               f'test probe)')
-        return waiting
+        return unmatched_subscriptions(self.session.node, self._subscriptions.values(),
+                                       'test probe')
 
     def _store(self, topic: str) -> list[Any]:
         """The message list of ``topic`` (subscribing first); never call it holding the lock."""
