@@ -83,6 +83,16 @@ def test_domain_leases_are_exclusive_until_released():
     second.release()
 
 
+def test_consecutive_leases_move_on_to_another_domain():
+    # What one test's processes left in the graph must not be seen by the next test.
+    ids = range(160, 170)
+    first = DomainLease(ids)
+    first.release()
+    second = DomainLease(ids)
+    second.release()
+    assert second.domain_id != first.domain_id
+
+
 def test_ros_domain_sets_a_leased_id_and_localhost_discovery(ros_domain):
     assert 100 <= ros_domain <= 200
     assert os.environ['ROS_DOMAIN_ID'] == str(ros_domain)

@@ -34,12 +34,18 @@ class DomainLease:
     ----------
     ids : range
         Candidates, tried from an offset given by the process id, so parallel runs rarely
-        contend.
+        contend, and moved on by one per lease of this process: consecutive tests get different
+        domains, so endpoints the previous test's processes left in the graph (gone only once
+        their removal is seen, or their DDS lease runs out) are never counted by the next test
+        (e.g. as ``/rig/trigger`` subscribers the trigger clock waits for).
     """
+
+    _leases = 0  # leases taken by this process
 
     def __init__(self, ids: range) -> None:
         LOCK_DIR.mkdir(parents=True, exist_ok=True)
-        start = os.getpid() % len(ids)
+        start = (os.getpid() + DomainLease._leases) % len(ids)
+        DomainLease._leases += 1
         for offset in range(len(ids)):
             domain_id = ids[(start + offset) % len(ids)]
             fd = os.open(LOCK_DIR / f'{domain_id}.lock', os.O_RDWR | os.O_CREAT, 0o666)
