@@ -24,7 +24,6 @@ from std_srvs.srv import Trigger
 
 from trackerpose_ros.core import motor
 from trackerpose_ros.core.tracker_head import TrackerHeadParams, axis_motor_params
-from trackerpose_ros.nodes.qos import MATCH_SETTLE_S
 from trackerpose_ros.testing.domain import DomainLease
 
 START_NS = 1_000_000_000
@@ -72,10 +71,14 @@ class Head:
             self.trigger_pub, self.centroid_pub, self.command_pub)) and all(
             s.get_publisher_count() > 0 for s in self.node.subscriptions),
             30.0, 'tracker_head to connect')
-        # We see the head matched a few ms before it has matched us; its writers send nothing
-        # to readers they have not matched yet (CI: the joint states of trigger 0 never came,
-        # and a repeated trigger 0 is skipped by the head, so resending cannot help).
-        self.holds_for(lambda: True, MATCH_SETTLE_S)
+        # Seeing the head's writers does not mean they have matched our readers, and a writer
+        # sends nothing to a reader it has not matched (CI, twice: the joint states of trigger 0
+        # never came, even 0.2 s after we saw the head; a repeated trigger 0 is skipped by the
+        # head, so resending cannot help). The head learns our readers from our participant's
+        # endpoint announcements, a reliable stream it takes in order, and /diagnostics is the
+        # reader we created last: once the head's /diagnostics reach us, it has matched the
+        # readers before it too.
+        self.until(lambda: self.diagnostics, 30.0, "the head's first /diagnostics")
 
     def _keeper(self, topic):
         def keep(msg) -> None:
