@@ -35,7 +35,13 @@ from trackerpose_ros.bench.rigrun import SETTLE_TRIGGERS, rig_timing, topic_plan
 from trackerpose_ros.cdr import header_stamp_ns
 from trackerpose_ros.core.clock import TriggerClock
 from trackerpose_ros.graph import TOPIC_TYPES
-from trackerpose_ros.orchestrator import Rig, RosSession, message_class, plan_rig
+from trackerpose_ros.orchestrator import (
+    Rig,
+    RosSession,
+    message_class,
+    plan_rig,
+    unmatched_subscriptions,
+)
 
 SOAK_REAL_TIME_FACTOR = 0.25
 # A node's memory may grow at most this much per hour after the warm-up (a leak of one small
@@ -104,6 +110,7 @@ class GridListener:
         self._t0_ns = clock.t0_ns
         self._period_ns = clock.stamp_ns(1) - clock.t0_ns
         self._n = n_triggers
+        self._subscriptions: list[Any] = []
 
     def start(self) -> None:
         self.session.call(self._subscribe)
@@ -114,8 +121,14 @@ class GridListener:
         qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
                          reliability=ReliabilityPolicy.RELIABLE)
         for topic in self._topics:
-            self.session.node.create_subscription(message_class(TOPIC_TYPES[topic]), topic,
-                                                  self._callback(topic), qos, raw=True)
+            self._subscriptions.append(self.session.node.create_subscription(
+                message_class(TOPIC_TYPES[topic]), topic, self._callback(topic), qos, raw=True))
+
+    def unmatched(self) -> list[str]:
+        """Topics whose publishers in the graph this listener has not matched yet (call on the
+        session thread; the rig starts its trigger clock only once it is empty, so no first
+        samples are lost to a late match)."""
+        return unmatched_subscriptions(self.session.node, self._subscriptions, 'soak listener')
 
     def _callback(self, topic: str) -> Callable[[bytes], None]:
         seen, counts = self.seen.get(topic), self.counts
@@ -215,7 +228,8 @@ def run_soak(config: Mapping[str, Any], out_dir: Path, settings: SoakSettings,
     try:
         listener = GridListener(session, topics, clock, n)
         listener.start()
-        rig = Rig(plan, session=session, startup_timeout_s=120.0)
+        rig = Rig(plan, session=session, listening=listener.unmatched,
+                  startup_timeout_s=120.0)
         try:
             rig.start()
             say(f'soak: realtime rig ×{rtf:g} up ({", ".join(plan.names)}); '
