@@ -309,6 +309,13 @@ def test_gate_threshold_matches_two_dof_closed_form():
                                    rtol=1e-10)
 
 
+def test_gate_threshold_is_the_chi2_quantile_in_every_dimension():
+    for dim in range(1, 7):
+        for probability in (0.9, 0.99, 0.9999):
+            np.testing.assert_allclose(chi2_gate(probability, dim), chi2.ppf(probability, dim),
+                                       rtol=1e-13)
+
+
 def test_gate_rejects_an_outlier_and_leaves_the_state_alone():
     params = EkfParams(lever_arm_m=(0.0, 0.0, 0.0))
     ekf = ErrorStateEkf(params, fk=None)

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from trackerpose_ros.core import motor
-from trackerpose_ros.core.head_model import axis_model, simulate_axis
+from trackerpose_ros.core.head_model import axis_model, simulate_axis, zero_order_hold
 from trackerpose_ros.core.motor import MotorParams
 
 DT = 1.0e-3
@@ -21,6 +21,19 @@ def test_plain_model_equals_the_motor_blocks_exact_zoh():
     np.testing.assert_allclose(a, ad, rtol=1e-10, atol=1e-14)
     np.testing.assert_allclose(b, bd, rtol=1e-10, atol=1e-16)
     np.testing.assert_array_equal(c, [[0.0, 0.0, 1.0]])
+
+
+@pytest.mark.parametrize('seed', range(5))
+def test_zero_order_hold_equals_scipys_cont2discrete(seed):
+    from scipy.signal import cont2discrete
+
+    rng = np.random.default_rng(seed)
+    a_c, b_c = rng.normal(size=(4, 4)) * 300.0, rng.normal(size=(4, 2))
+    ad, bd = zero_order_hold(a_c, b_c, DT)
+    expected_a, expected_b, *_ = cont2discrete((a_c, b_c, np.eye(4), np.zeros((4, 2))), DT,
+                                               method='zoh')
+    np.testing.assert_allclose(ad, expected_a, rtol=1e-14, atol=1e-15)
+    np.testing.assert_allclose(bd, expected_b, rtol=1e-14, atol=1e-18)
 
 
 def test_discrete_eigenvalues_are_exponentials_of_the_continuous_ones():

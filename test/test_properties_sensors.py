@@ -17,6 +17,7 @@ from trackerpose_ros.core import (
     encoder,
     environment,
     imu,
+    notch,
     psd,
     randomness,
     refractive_index,
@@ -29,7 +30,8 @@ from trackerpose_ros.core import (
 )
 
 COVERED_MODULES = ('psd', 'centroid', 'imu', 'encoder', 'allan', 'environment',
-                   'refractive_index', 'compensation', 'regression_index', 'vibration', 'devices')
+                   'refractive_index', 'compensation', 'regression_index', 'vibration', 'notch',
+                   'devices')
 
 HENE_M = refractive_index.HENE_VACUUM_WAVELENGTH_M
 
@@ -363,24 +365,24 @@ notches = st.tuples(st.lists(finite(2.0, 100.0), min_size=1, max_size=3), finite
 @given(notches, st.integers(0, 2**32 - 1))
 def test_notch_cascade_has_unit_dc_gain_nulls_and_filters_like_scipy(design, seed):
     frequencies, q = design
-    sos = vibration.notch_sos(frequencies, q, 1000.0)
+    sos = notch.notch_sos(frequencies, q, 1000.0)
     for section in sos:
         np.testing.assert_allclose(section[:3].sum() / section[3:].sum(), 1.0, rtol=1e-12)
     _, response = signal.sosfreqz(sos, worN=np.array(frequencies), fs=1000.0)
     assert np.all(np.abs(response) < 1e-9)
     x = np.random.default_rng(seed).standard_normal((50, 3))
-    notch = vibration.NotchFilter(sos)
-    np.testing.assert_allclose(np.array([notch.step(row) for row in x]),
+    cascade = notch.NotchFilter(sos)
+    np.testing.assert_allclose(np.array([cascade.step(row) for row in x]),
                                signal.sosfilt(sos, x, axis=0), atol=1e-12)
 
 
 @given(notches, vector(3, -5.0, 5.0), vector(3, -0.01, 0.01))
 def test_notch_filter_started_on_a_ramp_passes_it_unchanged(design, x0, v):
     frequencies, q = design
-    notch = vibration.NotchFilter(vibration.notch_sos(frequencies, q, 1000.0))
-    notch.reset(x0, v)
+    cascade = notch.NotchFilter(notch.notch_sos(frequencies, q, 1000.0))
+    cascade.reset(x0, v)
     for n in range(1, 40):
-        np.testing.assert_allclose(notch.step(x0 + n * v), x0 + n * v, atol=1e-9)
+        np.testing.assert_allclose(cascade.step(x0 + n * v), x0 + n * v, atol=1e-9)
 
 
 @given(finite(3.0, 40.0), finite(1e-4, 1e-2), finite(-3.0, 3.0), finite(-1.0, 1.0))
@@ -398,7 +400,7 @@ def test_sinusoid_fit_and_dwell_mean_recover_a_noise_free_vibration(f_hz, amplit
 
 def test_notch_rejects_a_frequency_above_nyquist():
     with pytest.raises(ValueError, match='Nyquist'):
-        vibration.notch_sos([600.0], 10.0, 1000.0)
+        notch.notch_sos([600.0], 10.0, 1000.0)
 
 
 # -- devices -------------------------------------------------------------------------------------

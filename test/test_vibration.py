@@ -4,14 +4,8 @@ import numpy as np
 import pytest
 from scipy import signal
 
-from trackerpose_ros.core.vibration import (
-    NotchFilter,
-    dc_group_delay_samples,
-    dwell_mean,
-    fit_sinusoids,
-    notch_sos,
-    welch_peaks,
-)
+from trackerpose_ros.core.notch import NotchFilter, dc_group_delay_samples, notch_sos
+from trackerpose_ros.core.vibration import dwell_mean, fit_sinusoids, welch_peaks
 
 FS = 1000.0
 

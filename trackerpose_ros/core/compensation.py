@@ -35,6 +35,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial.transform import Rotation
 
+from trackerpose_ros.core.notch import NotchFilter, notch_sos
 from trackerpose_ros.core.params import param, validate
 from trackerpose_ros.core.point_uncertainty import (
     PointUncertaintyParams,
@@ -54,7 +55,6 @@ from trackerpose_ros.core.refractive_index import (
 )
 from trackerpose_ros.core.regression_index import relative_bias, term_count
 from trackerpose_ros.core.spherical import point_covariance
-from trackerpose_ros.core.vibration import NotchFilter, notch_sos
 
 # CONTRACT.md: n0 is Ciddor at 20 °C, 101 325 Pa, 50 % RH; used until the first readings arrive.
 NOMINAL_CONDITIONS = {'temperature': 20.0, 'pressure': 101325.0, 'humidity': 0.5,

@@ -67,7 +67,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.stats import chi2
+from scipy.special import gammaincinv
 
 from trackerpose_ros.core.params import check_shape, param, validate
 from trackerpose_ros.core.quaternion import (
@@ -378,8 +378,13 @@ def _inverse_spd(S: np.ndarray) -> np.ndarray:
 
 
 def chi2_gate(probability: float, dim: int) -> float:
-    """NIS threshold accepting a consistent ``dim``-dimensional innovation with ``probability``."""
-    return float(chi2.ppf(probability, dim))
+    """NIS threshold accepting a consistent ``dim``-dimensional innovation with ``probability``.
+
+    The χ²(dim) quantile ``2 · P⁻¹(dim/2, probability)`` (``P`` the regularised lower incomplete
+    gamma function), as ``scipy.stats.chi2.ppf`` computes it; scipy.stats itself would add
+    ~0.25 s to the fusion node's start-up.
+    """
+    return float(2.0 * gammaincinv(0.5 * dim, probability))
 
 
 def state_error(x_true: np.ndarray, x_est: np.ndarray) -> np.ndarray:

@@ -33,11 +33,26 @@ from dataclasses import dataclass
 from typing import Protocol
 
 import numpy as np
-from scipy.signal import cont2discrete
+from scipy.linalg import expm
 
 from trackerpose_ros.core import motor
 from trackerpose_ros.core.motor import MotorParams
 from trackerpose_ros.core.params import check_shape
+
+
+def zero_order_hold(a_c: np.ndarray, b_c: np.ndarray, dt_s: float) -> tuple[np.ndarray, np.ndarray]:
+    """Exact zero-order-hold discretisation ``(Ad, Bd)`` of ``ẋ = A x + B u`` over ``dt_s``.
+
+    The blocks of ``expm([[A, B], [0, 0]] · dt)``, computed as scipy.signal's
+    ``cont2discrete(..., method='zoh')`` does, without importing scipy.signal (~0.4 s of a
+    controller node's start-up).
+    """
+    n, m = b_c.shape
+    augmented = np.zeros((n + m, n + m))
+    augmented[:n, :n] = a_c
+    augmented[:n, n:] = b_c
+    exponential = expm(dt_s * augmented)
+    return exponential[:n, :n], exponential[:n, n:]
 
 
 def axis_model(motor_params: MotorParams, dt_s: float, include_delay: bool = False,
@@ -64,7 +79,8 @@ def axis_model(motor_params: MotorParams, dt_s: float, include_delay: bool = Fal
         raise ValueError(f'dt_s [s] must be positive, got {dt_s!r}')
     a_c, b_c, _ = motor.continuous_state_space(motor_params)
     c_c = np.array([[0.0, 0.0, 1.0]])
-    a, b, c, _, _ = cont2discrete((a_c, b_c, c_c, np.zeros((1, 1))), dt_s, method='zoh')
+    a, b = zero_order_hold(a_c, b_c, dt_s)
+    c = c_c
     if include_delay:
         a = np.block([[a, b], [np.zeros((1, 4))]])
         b = np.array([[0.0], [0.0], [0.0], [1.0]])
