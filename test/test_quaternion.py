@@ -6,8 +6,11 @@ from scipy.spatial.transform import Rotation
 
 from trackerpose_ros.core.quaternion import (
     cross,
+    matrix_from_rotvec,
+    matrix_from_rpy,
     quat_conjugate,
     quat_exp,
+    quat_from_matrix,
     quat_log,
     quat_multiply,
     quat_normalize,
@@ -60,3 +63,28 @@ def test_normalize_gives_unit_norm_and_keeps_direction():
     unit = quat_normalize(q)
     np.testing.assert_allclose(np.linalg.norm(unit), 1.0, rtol=1e-15)
     np.testing.assert_allclose(unit * np.linalg.norm(q), q, rtol=1e-15)
+
+
+@pytest.mark.parametrize('scale_rad', [0.0, 1e-9, 1e-4, 0.5, 3.0])
+def test_matrix_from_rotvec_matches_scipy(scale_rad):
+    for rotvec in np.random.default_rng(3).normal(size=(20, 3)) * scale_rad:
+        np.testing.assert_allclose(matrix_from_rotvec(rotvec),
+                                   Rotation.from_rotvec(rotvec).as_matrix(), atol=2e-15)
+
+
+def test_matrix_from_rpy_is_fixed_axis_xyz_as_urdf_and_scipy():
+    for rpy in np.random.default_rng(4).uniform(-np.pi, np.pi, size=(50, 3)):
+        np.testing.assert_allclose(matrix_from_rpy(rpy),
+                                   Rotation.from_euler('xyz', rpy).as_matrix(), atol=2e-15)
+    # URDF: roll about x first (y -> z), then pitch about the fixed y (z -> x): y goes to x.
+    np.testing.assert_allclose(matrix_from_rpy([np.pi / 2, np.pi / 2, 0.0]) @ [0.0, 1.0, 0.0],
+                               [1.0, 0.0, 0.0], atol=1e-15)
+
+
+def test_quat_from_matrix_equals_scipy_including_sign_and_half_turns():
+    matrices = [*ROTATIONS.as_matrix(), np.eye(3), np.diag([1.0, -1.0, -1.0]),
+                np.diag([-1.0, 1.0, -1.0]), np.diag([-1.0, -1.0, 1.0])]
+    for m in matrices:
+        np.testing.assert_allclose(quat_from_matrix(m), Rotation.from_matrix(m).as_quat(),
+                                   atol=1e-15)
+        np.testing.assert_allclose(quat_to_matrix(quat_from_matrix(m)), m, atol=1e-14)

@@ -33,7 +33,6 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 
 from trackerpose_ros.core.notch import NotchFilter, notch_sos
 from trackerpose_ros.core.params import param, validate
@@ -43,6 +42,7 @@ from trackerpose_ros.core.point_uncertainty import (
     factor_gradient,
     factor_sigma,
 )
+from trackerpose_ros.core.quaternion import matrix_from_rotvec
 from trackerpose_ros.core.refractive_index import (
     HENE_VACUUM_WAVELENGTH_M,
     NOMINAL_REFRACTIVE_INDEX,
@@ -320,7 +320,7 @@ class EnvironmentCompensator:
         c = calibration
         self._offset_m = c.sphere.offset_m if c.sphere else 0.0
         self._elevation_bias_rad = c.coordinates.elevation_bias_rad if c.coordinates else 0.0
-        self._rotation = (Rotation.from_rotvec(c.coordinates.rotation_vector_rad).as_matrix()
+        self._rotation = (matrix_from_rotvec(c.coordinates.rotation_vector_rad)
                           if c.coordinates else None)
         self._translation = np.asarray(c.coordinates.translation_m) if c.coordinates else None
         self._notch = None

@@ -29,10 +29,10 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 
 from trackerpose_ros.core.params import check_shape, param, validate
 from trackerpose_ros.core.psd import PsdParams, ambient_current_a, signal_current_a
+from trackerpose_ros.core.quaternion import matrix_from_rotvec
 from trackerpose_ros.core.reflectors import REFLECTOR_NAMES, optical_offset_m, reflector
 
 
@@ -127,9 +127,9 @@ def vibration(params: ErrorParams, tau_s: np.ndarray | float) -> tuple[np.ndarra
 
 def instrument_pose(params: ErrorParams, tau_s: float) -> tuple[np.ndarray, np.ndarray]:
     """``(R, t)`` of the instrument frame in ``tracker`` at ``tau_s`` (vibration ∘ misalignment)."""
-    rotation_m = Rotation.from_rotvec(params.base_rotation_rad).as_matrix()
+    rotation_m = matrix_from_rotvec(params.base_rotation_rad)
     shift, tilt = vibration(params, tau_s)
-    rotation_v = Rotation.from_rotvec(tilt).as_matrix()
+    rotation_v = matrix_from_rotvec(tilt)
     return rotation_v @ rotation_m, rotation_v @ np.asarray(params.base_translation_m) + shift
 
 
@@ -185,7 +185,7 @@ class SystematicErrors:
         self._ambient = any(params.ambient_centroid_m)
         # Per-sample evaluation of the vibration without scipy's Rotation (≈30 µs a call):
         # Rodrigues about the fixed unit axis, R = I + sin θ K + (1 − cos θ) K².
-        self._rotation_m = Rotation.from_rotvec(params.base_rotation_rad).as_matrix()
+        self._rotation_m = matrix_from_rotvec(params.base_rotation_rad)
         self._translation_m = np.asarray(params.base_translation_m, dtype=float)
         axis = np.asarray(params.vibration_tilt_axis) / np.linalg.norm(params.vibration_tilt_axis)
         self._cross = np.array([[0.0, -axis[2], axis[1]], [axis[2], 0.0, -axis[0]],

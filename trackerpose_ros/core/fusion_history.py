@@ -58,7 +58,6 @@ from dataclasses import dataclass, field
 from typing import NamedTuple
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 
 from trackerpose_ros.core.ekf import (
     ErrorStateEkf,
@@ -68,6 +67,7 @@ from trackerpose_ros.core.ekf import (
     sensor_timeout_s,
 )
 from trackerpose_ros.core.params import check_shape
+from trackerpose_ros.core.quaternion import quat_from_matrix
 
 NS_PER_S = 1_000_000_000
 # Sensor names; their order is the fusion order of equal stamps (input before updates).
@@ -388,7 +388,7 @@ class FusionHistory:
             return
         stats.fused += 1
         if self._fk_rotation is not None:
-            q_smr = Rotation.from_matrix(self._fk_rotation).as_quat()
+            q_smr = quat_from_matrix(self._fk_rotation)
         else:
             q_smr = np.asarray(self.params.initial_attitude_xyzw, dtype=float)
         self.ekf.initialize(event.data, q_smr, self.ekf.tracker_covariance(event.data))

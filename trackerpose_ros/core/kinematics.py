@@ -26,9 +26,9 @@ from functools import lru_cache
 from typing import NamedTuple
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 
 from trackerpose_ros.core.params import check_shape, param, validate
+from trackerpose_ros.core.quaternion import matrix_from_rpy
 
 _HALF_PI = math.pi / 2.0
 _TWO_PI = 2.0 * math.pi
@@ -156,7 +156,7 @@ def _frozen(array: np.ndarray) -> np.ndarray:
 def pose_from_xyz_rpy(xyz_m: np.ndarray, rpy_rad: np.ndarray) -> np.ndarray:
     """Homogeneous 4×4 transform from a translation and URDF roll–pitch–yaw angles."""
     pose = np.eye(4)
-    pose[:3, :3] = Rotation.from_euler('xyz', check_shape('rpy_rad', rpy_rad, (3,))).as_matrix()
+    pose[:3, :3] = matrix_from_rpy(check_shape('rpy_rad', rpy_rad, (3,)))
     pose[:3, 3] = check_shape('xyz_m', xyz_m, (3,))
     return pose
 

@@ -17,7 +17,6 @@ from dataclasses import dataclass
 from functools import lru_cache
 
 import numpy as np
-from scipy.linalg import expm
 
 from trackerpose_ros.core.params import check_shape, param, validate
 
@@ -68,6 +67,10 @@ def continuous_state_space(params: MotorParams) -> tuple[np.ndarray, np.ndarray,
 def discrete_state_space(params: MotorParams, dt_s: float) -> tuple[np.ndarray, np.ndarray,
                                                                     np.ndarray]:
     """Exact zero-order-hold discretisation ``x[k+1] = Ad x[k] + Bd u[k] + Ed τ[k]``."""
+    # Imported here: scipy.linalg adds ~0.2 s to the start-up of every sensor node, which
+    # imports the head's model (core.devices) but never steps a motor.
+    from scipy.linalg import expm
+
     a, b, e = continuous_state_space(params)
     m = np.zeros((5, 5))
     m[:3, :3] = a

@@ -78,3 +78,46 @@ def quat_normalize(q: np.ndarray) -> np.ndarray:
     """``q`` scaled to unit norm."""
     x, y, z, w = q.tolist()
     return q / math.sqrt(x * x + y * y + z * z + w * w)
+
+
+def matrix_from_rotvec(rotvec_rad: np.ndarray) -> np.ndarray:
+    """Rotation matrix of the rotation vector ``θ n`` [rad] (scipy ``Rotation.from_rotvec``)."""
+    return quat_to_matrix(quat_exp(np.asarray(rotvec_rad, dtype=float)))
+
+
+def matrix_from_rpy(rpy_rad: np.ndarray) -> np.ndarray:
+    """Rotation matrix of URDF roll–pitch–yaw angles [rad]: about the fixed x, y, z axes in that
+    order, ``R = Rz(yaw) Ry(pitch) Rx(roll)`` (scipy ``Rotation.from_euler('xyz', …)``)."""
+    roll, pitch, yaw = np.asarray(rpy_rad, dtype=float).tolist()
+    cr, sr = math.cos(roll), math.sin(roll)
+    cp, sp = math.cos(pitch), math.sin(pitch)
+    cy, sy = math.cos(yaw), math.sin(yaw)
+    return np.array([
+        [cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
+        [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
+        [-sp, cp * sr, cp * cr],
+    ])
+
+
+def quat_from_matrix(rotation: np.ndarray) -> np.ndarray:
+    """Unit quaternion ``[x, y, z, w]`` of a rotation matrix (scipy ``Rotation.from_matrix``).
+
+    Shepperd's method (J. Guidance and Control 1(3), 1978) as scipy applies it: the largest of
+    ``1 + trace`` and ``1 − trace + 2 m_ii`` sets which component is taken from the diagonal,
+    the others come from the off-diagonal sums and differences, then the result is normalised
+    (the same sign as scipy's: that component positive).
+    """
+    m = np.asarray(rotation, dtype=float).tolist()
+    trace = m[0][0] + m[1][1] + m[2][2]
+    decision = [m[0][0], m[1][1], m[2][2], trace]
+    choice = decision.index(max(decision))
+    if choice == 3:
+        q = [m[2][1] - m[1][2], m[0][2] - m[2][0], m[1][0] - m[0][1], 1.0 + trace]
+    else:
+        i = choice
+        j, k = (i + 1) % 3, (i + 2) % 3
+        q = [0.0, 0.0, 0.0, m[k][j] - m[j][k]]
+        q[i] = 1.0 - trace + 2.0 * m[i][i]
+        q[j] = m[j][i] + m[i][j]
+        q[k] = m[k][i] + m[i][k]
+    return quat_normalize(np.array(q))
