@@ -17,8 +17,9 @@ pytestmark = pytest.mark.integration
 # rig run costs its start-up, ~8 s on this machine.
 TINY = BenchSettings(throughput_rates_hz=(500.0, 1000.0), throughput_step_s=0.3,
                      chain_duration_s=0.3, realtime_duration_s=1.0, lockstep_duration_s=0.3,
-                     offline_duration_s=0.2, ekf_triggers=40, recorder_scales=(0.2,),
-                     recorder_step_s=0.5, layouts=('composed',), parts=PARTS)
+                     startup_repeats=1, offline_duration_s=0.2, ekf_triggers=40,
+                     recorder_scales=(0.2,), recorder_step_s=0.5, layouts=('composed',),
+                     parts=PARTS)
 DIST_KEYS = {'count', 'p50_ms', 'p99_ms', 'max_ms', 'mean_ms'}
 
 
@@ -39,7 +40,7 @@ def test_a_tiny_bench_run_reports_every_field(ros_domain, tmp_path):
     config = cfg.load_rig_config(cfg.default_config_path())
     report = run_bench(config, TINY, tmp_path)
     assert {'machine', 'settings', 'throughput', 'chain', 'hollow_realtime', 'hollow_lockstep',
-            'rig_realtime', 'rig_lockstep', 'offline', 'ekf_us', 'recorder',
+            'rig_realtime', 'rig_lockstep', 'startup', 'offline', 'ekf_us', 'recorder',
             'ratios'} <= set(report)
     assert isinstance(report['machine']['cores'], int)
     t = report['throughput']
@@ -71,6 +72,15 @@ def test_a_tiny_bench_run_reports_every_field(ros_domain, tmp_path):
         assert set(report['ratios'][layout]) == {
             'command_p50', 'command_p99', 'centroid_p50', 'centroid_p99',
             'command_p50_vs_hollow', 'cpu_vs_hollow', 'lockstep_rate_vs_hollow'}
+    nodes = report['startup']['nodes']
+    assert set(nodes) == set(cfg.node_names(config))
+    for v in nodes.values():
+        assert 0 < v['import_s'] < v['process_s'] and v['rss_mib'] > 10
+    # The sensors and the loop's devices start without scipy's heavy subpackages (~0.2-0.5 s
+    # each of a 2-core rig start).
+    for name in ('tracker_head', 'psd_adc_emulator', 'imu_publisher', 'encoder_publisher',
+                 'environment_sensors', 'environment_compensator'):
+        assert not set(nodes[name]['scipy']) & {'signal', 'stats', 'spatial', 'optimize'}, name
     assert report['offline']['real_time_factor'] > 0
     assert {'predict_imu', 'update_tracker_point', 'update_encoders'} <= set(report['ekf_us'])
     steps = report['recorder']['steps']
@@ -79,6 +89,8 @@ def test_a_tiny_bench_run_reports_every_field(ros_domain, tmp_path):
     text = rep.table(report)
     assert '| figure | value | load avg (1 min) |' in text and 'offline runner' in text
     assert 'hollow graph, lockstep, composed: triggers per wall second' in text
+    assert 'rig start lockstep, composed: processes started → first trigger received' in text
+    assert '| ekf_fusion |' in text  # the start-up table
     rep.write_json(report, tmp_path / 'bench.json')
     loaded = json.loads((tmp_path / 'bench.json').read_text())
     assert '_samples' not in loaded and loaded['rig_realtime'].keys() == set(TINY.layouts)

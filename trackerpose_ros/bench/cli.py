@@ -28,7 +28,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         'computation: the middleware floor of this graph) in both layouts, realtime and '
         'lockstep; the realtime rig (trigger rate, lost samples by stamp grid, trigger -> '
         'command / fused pose latency from an outside listener, CPU and peak RSS per process) '
-        'in both layouts; the lockstep rig; the offline runner; EKF update cost; recorder '
+        'in both layouts; the lockstep rig; how long each rig run took to start; each node\'s '
+        'start-up (its module imported in a fresh interpreter: time, RSS, scipy loaded); the '
+        'offline runner; EKF update cost; recorder '
         'throughput. Prints a Markdown table with the machine and the load average of each '
         'figure.')
     parser.add_argument('--quick', action='store_true',

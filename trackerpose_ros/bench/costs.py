@@ -1,4 +1,9 @@
-"""Costs without the graph: the offline runner, the EKF per measurement type, the recorder.
+"""Costs without the graph: node start-up, the offline runner, the EKF per measurement type,
+the recorder.
+
+* :func:`node_startup`: each rig node's module imported in a fresh interpreter, as its process
+  starts it: import time, the interpreter's whole run and peak RSS (min/max over repeats), and
+  which scipy subpackages it loaded (a rig start runs ~11 of these on 2 cores).
 
 * :func:`offline_runner`: ``Rig(rig_params(config)).run(duration_s)``
   (:mod:`trackerpose_ros.sim.rig`): rig seconds per wall second, and per CPU second of this
@@ -14,6 +19,7 @@
 from __future__ import annotations
 
 import contextlib
+import json
 import os
 import signal
 import subprocess
@@ -44,6 +50,42 @@ class OfflineResult:
         return {'duration_s': self.duration_s, 'wall_s': self.wall_s, 'cpu_s': self.cpu_s,
                 'real_time_factor': self.real_time_factor,
                 'cpu_real_time_factor': self.duration_s / self.cpu_s}
+
+
+# Run in a fresh interpreter: import one module, print what it cost.
+_IMPORT_PROBE = """
+import importlib, json, resource, sys, time
+start = time.perf_counter()
+importlib.import_module(sys.argv[1])
+import_s = time.perf_counter() - start
+scipy = sorted({m.split('.')[1] for m in sys.modules
+                if m.startswith('scipy.') and not m.split('.')[1].startswith(('_', 'version'))})
+rss_kib = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+print(json.dumps({'import_s': import_s, 'rss_kib': rss_kib, 'scipy': scipy}))
+"""
+
+
+def node_startup(config: Mapping[str, Any], repeats: int = 3) -> dict[str, dict[str, Any]]:
+    """Per node of ``config``: ``import_s`` (its module's import, fastest of ``repeats``),
+    ``process_s`` (the whole interpreter run, fastest), ``rss_mib`` (peak RSS after the import)
+    and ``scipy`` (the scipy subpackages the import loaded)."""
+    from trackerpose_ros import config as cfg
+    from trackerpose_ros.orchestrator import node_command
+
+    out = {}
+    for name in cfg.node_names(config):
+        module = node_command(name)[-1]
+        runs = []
+        for _ in range(repeats):
+            start = time.perf_counter()
+            done = subprocess.run([sys.executable, '-c', _IMPORT_PROBE, module], check=True,
+                                  capture_output=True, text=True, env=child_environment())
+            runs.append((time.perf_counter() - start, json.loads(done.stdout)))
+        out[name] = {'import_s': min(r['import_s'] for _, r in runs),
+                     'process_s': min(wall for wall, _ in runs),
+                     'rss_mib': max(r['rss_kib'] for _, r in runs) / 1024.0,
+                     'scipy': runs[-1][1]['scipy']}
+    return out
 
 
 def offline_runner(config: Mapping[str, Any], duration_s: float) -> OfflineResult:

@@ -100,6 +100,16 @@ def table(report: Mapping[str, Any]) -> str:
         row(f'lockstep rig, {layout}: triggers per wall second',
             f'{_f(r["achieved_rate_hz"], 0)} /s'
             + ('' if share is None else f' ({_f(share)}× its hollow graph)'), r)
+    for mode in ('rig_realtime', 'rig_lockstep'):
+        for layout, r in report.get(mode, {}).items():
+            row(f'{mode.replace("_", " ").replace("rig", "rig start", 1)}, {layout}: processes '
+                'started → first trigger received', f'{_f(r["startup_s"], 1)} s', r)
+    if 'startup' in report:
+        nodes = report['startup']['nodes']
+        slowest = max(nodes, key=lambda n: nodes[n]['import_s'])
+        row('node module import in a fresh interpreter: slowest, sum over the rig\'s nodes',
+            f'{_f(nodes[slowest]["import_s"])} s ({slowest}), '
+            f'{_f(sum(v["import_s"] for v in nodes.values()), 1)} s', report['startup'])
     if 'split' in report:
         _split_rows(report['split'], row)
     if 'offline' in report:
@@ -124,6 +134,14 @@ def table(report: Mapping[str, Any]) -> str:
         lines += ['', '| process | CPU [cores] | peak RSS [MiB] |', '|---|---|---|']
         for name, cores in r['cpu_cores'].items():
             lines.append(f'| {name} | {_f(cores)} | {r["peak_rss_mib"][name]:.0f} |')
+    if 'startup' in report:
+        lines += ['', 'Node start-up: module import in a fresh interpreter (fastest of the '
+                  'repeats), the whole interpreter run, peak RSS after the import.', '',
+                  '| node | import [s] | interpreter [s] | RSS [MiB] | scipy subpackages |',
+                  '|---|---|---|---|---|']
+        for name, v in report['startup']['nodes'].items():
+            lines.append(f'| {name} | {_f(v["import_s"])} | {_f(v["process_s"])} | '
+                         f'{v["rss_mib"]:.0f} | {", ".join(v["scipy"]) or "–"} |')
     return '\n'.join(lines) + '\n'
 
 

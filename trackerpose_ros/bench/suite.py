@@ -19,7 +19,8 @@ from typing import Any
 from trackerpose_ros.bench import costs, hollow, middleware, netns, rigrun, split
 from trackerpose_ros.bench.stats import ratio
 
-PARTS = ('throughput', 'chain', 'hollow', 'realtime', 'lockstep', 'offline', 'ekf', 'recorder')
+PARTS = ('throughput', 'chain', 'hollow', 'realtime', 'lockstep', 'startup', 'offline', 'ekf',
+         'recorder')
 # Measured only when asked for (``--split``): needs root for network namespaces.
 OPTIONAL_PARTS = ('split',)
 LAYOUTS = tuple(middleware.LAYOUTS)
@@ -37,6 +38,7 @@ class BenchSettings:
     chain_duration_s: float = 10.0
     realtime_duration_s: float = 60.0
     lockstep_duration_s: float = 10.0
+    startup_repeats: int = 3
     offline_duration_s: float = 60.0
     ekf_triggers: int = 2000
     recorder_scales: tuple[float, ...] = (1.0, 2.0, 4.0)
@@ -167,6 +169,10 @@ def run_bench(config: Mapping[str, Any], settings: BenchSettings, out_dir: Path,
                         samples[f'rig trigger -> {topic} ({layout})'] = values
                 return result.as_dict()
             report[f'rig_{mode}'][layout] = _section(one, say, f'{mode} rig ({layout})')
+    if 'startup' in s.parts:
+        report['startup'] = _section(
+            lambda: {'nodes': costs.node_startup(config, s.startup_repeats)}, say,
+            'node start-up (module import in a fresh interpreter)')
     if 'offline' in s.parts:
         report['offline'] = _section(
             lambda: costs.offline_runner(config, s.offline_duration_s).as_dict(), say,
