@@ -256,6 +256,16 @@ def test_an_unreadable_bag_is_one_error_line_and_status_1(tmp_path, capsys):
     assert capsys.readouterr().err.startswith(f'error: {tmp_path / "nothing"}: no such bag')
 
 
+def test_an_output_folder_that_cannot_be_written_is_one_error_line_and_status_2(
+        full_bag, tmp_path, capsys):
+    afile = tmp_path / 'afile'
+    afile.write_text('')
+    out = afile / 'report'
+    assert trackerpose(['report', str(full_bag), '--out', str(out)]) == 2
+    assert capsys.readouterr().err == (f'error: --out {out}: cannot write {out}: '
+                                       'Not a directory\n')
+
+
 def test_the_default_output_folder_is_next_to_the_bag(tmp_path, full_bag):
     assert default_out_dir(full_bag) == full_bag.parent / 'full_report'
     lone = tmp_path / 'run.mcap'

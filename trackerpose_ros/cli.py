@@ -3,15 +3,17 @@
 Subcommands live in their own modules, listed in :data:`COMMANDS` (one line each: name to
 module path and one-line help). A module offers ``add_arguments(parser)`` and
 ``run(args) -> int``; it is imported only when its subcommand runs, so ``trackerpose --help``
-stays fast. ``node`` is built in: it runs one node in the foreground.
+stays fast. ``node`` is built in: it runs one node in the foreground. :func:`bounded` is the
+argparse type of the subcommands' numeric options (seeds, ``--jobs``, counts).
 """
 
 from __future__ import annotations
 
 import argparse
 import importlib
+import math
 import sys
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 
 from trackerpose_ros.graph import NODE_NAMES, node_spec
 
@@ -25,6 +27,34 @@ COMMANDS: dict[str, tuple[str, str]] = {
     'bench': ('trackerpose_ros.bench.cli', 'measure the rig and the middleware side by side'),
     'report': ('trackerpose_ros.report.cli', 'plot a recorded rig run'),
 }
+
+
+def bounded(kind: type[int] | type[float], low: float,
+            high: float | None = None) -> Callable[[str], int | float]:
+    """An argparse ``type``: ``kind(text)``, finite and within ``[low, high]``; otherwise a usage
+    error (exit status 2) such as ``argument --seed: must be >= 0, got '-3'``."""
+    allowed = f'>= {low:g}' if high is None else f'in [{low:g}, {high:g}]'
+
+    def parse(text: str) -> int | float:
+        try:
+            value = kind(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(
+                f'expected {"an integer" if kind is int else "a number"}, got {text!r}') from None
+        if not (math.isfinite(value) and low <= value and (high is None or value <= high)):
+            raise argparse.ArgumentTypeError(f'must be {allowed}, got {text!r}')
+        return value
+    return parse
+
+
+def _selected(parser: argparse.ArgumentParser,
+              args: argparse.Namespace) -> argparse.ArgumentParser:
+    """The innermost (sub)command parser that ``args`` went through (``trackerpose bag info``)."""
+    for action in parser._actions:
+        if isinstance(action, argparse._SubParsersAction):
+            chosen = action.choices.get(getattr(args, action.dest, None))
+            return parser if chosen is None else _selected(chosen, args)
+    return parser
 
 
 def _parser() -> tuple[argparse.ArgumentParser, dict[str, argparse.ArgumentParser]]:
@@ -66,7 +96,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     if chosen in COMMANDS:
         module = importlib.import_module(COMMANDS[chosen][0])
         module.add_arguments(parsers[chosen])
-    args = parser.parse_args(argv)
+    args, extras = parser.parse_known_args(argv)
+    if extras:
+        # Unknown options are reported with the usage of the subcommand they were given to; the
+        # top level only knows -h, so anything before the command is its own.
+        culprit = parser if argv[0].startswith('-') else _selected(parser, args)
+        culprit.error(f'unrecognized arguments: {" ".join(extras)}')
     if args.command == 'node':
         return run_node(args.name, args.node_args)
     try:

@@ -11,6 +11,7 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from trackerpose_ros.calibration.files import load_calibration, save_calibration
+from trackerpose_ros.cli import bounded
 from trackerpose_ros.config import apply_scenario, apply_set, default_config_path, load_rig_config
 from trackerpose_ros.core.compensation import Calibration
 from trackerpose_ros.core.scenario import Scenario
@@ -37,8 +38,8 @@ def add_common_arguments(parser: argparse.ArgumentParser) -> None:
                         help='scenario merged over the config (e.g. errors)')
     parser.add_argument('--calibration', type=Path, default=DEFAULT_CALIBRATION_FILE,
                         help='calibration file to update (default: %(default)s)')
-    parser.add_argument('--seed', type=int, default=None,
-                        help="seed of the emulated rig (default: the config's)")
+    parser.add_argument('--seed', type=bounded(int, 0), default=None,
+                        help="seed of the emulated rig, >= 0 (default: the config's)")
     parser.add_argument('--quick', action='store_true', help='short dwells (smoke test)')
 
 
@@ -63,7 +64,13 @@ def run_procedure(args: argparse.Namespace, name: str, procedure: Procedure) -> 
     except (ValueError, FileNotFoundError) as exc:
         print(f'calibrate {name}: {exc}')
         return 2
-    save_calibration(args.calibration, dataclasses.replace(calibration, **{name: result.section}))
+    try:
+        save_calibration(args.calibration,
+                         dataclasses.replace(calibration, **{name: result.section}))
+    except OSError as exc:
+        print(f'calibrate {name}: --calibration {args.calibration}: cannot write '
+              f'{exc.filename or args.calibration}: {exc.strerror or exc}')
+        return 2
     print(f'calibrate {name}: {result.summary}; wrote {args.calibration}')
     return 0
 

@@ -27,7 +27,7 @@ import dataclasses
 import json
 import math
 import sys
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -38,6 +38,7 @@ from scipy.spatial.transform import Rotation
 
 from trackerpose_ros.calibration.common import load_config
 from trackerpose_ros.calibration.files import load_calibration
+from trackerpose_ros.cli import bounded
 from trackerpose_ros.config import apply_set
 from trackerpose_ros.core.centroid import FpgaCentroid
 from trackerpose_ros.core.compensation import Calibration, CompensatorParams, EnvironmentCompensator
@@ -446,11 +447,29 @@ def _names(text: str | None) -> tuple[str, ...]:
     return tuple(n.strip() for n in (text or '').split(',') if n.strip())
 
 
+def _field_type(cls: type, name: str) -> Callable[[str], int | float]:
+    """The argparse type of an option setting field ``name`` of ``cls``: its type and range."""
+    field = next(f for f in dataclasses.fields(cls) if f.name == name)
+    return bounded(type(field.default), field.metadata['low'], field.metadata['high'])
+
+
+def _read(reader: Callable[[Path], Any], path: Path) -> Any:
+    """``reader(path)``, with invalid YAML a ``ValueError`` naming the file and the position."""
+    try:
+        return reader(path)
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, 'problem_mark', None)
+        where = f' at line {mark.line + 1}, column {mark.column + 1}' if mark else ''
+        raise ValueError(f'{path}: invalid YAML{where}: '
+                         f'{getattr(exc, "problem", None) or exc}') from None
+
+
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """The ``collect``, ``identify``, ``validate`` and ``export`` sub-commands."""
     sub = parser.add_subparsers(dest='robot_action', required=True)
     collect = sub.add_parser('collect', help='measure a pose set with the emulated tracker')
-    collect.add_argument('--poses', type=int, default=50, help='random poses (default 50)')
+    collect.add_argument('--poses', type=_field_type(PoseSetParams, 'count'), default=50,
+                         help='random poses (default %(default)s)')
     collect.add_argument('--pose-list', type=Path,
                          help='robot_calibration capture-poses YAML instead of random poses '
                          '(poses the tracker cannot measure are skipped)')
@@ -459,11 +478,18 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     collect.add_argument('--scenario', help='scenario merged over the config (e.g. errors)')
     collect.add_argument('--set', action='append', default=[], metavar='NODE.PARAM=VALUE',
                          help='override a parameter, as trackerpose rig --set (repeatable)')
-    collect.add_argument('--seed', type=int,
-                         help='seed of the rig, the pose set and the noise (default: the config)')
-    for name in ('move_s', 'settle_s', 'average_s'):
-        collect.add_argument(f'--{name.replace("_", "-")}', type=float, dest=name,
-                             default=getattr(CollectionParams(), name))
+    collect.add_argument('--seed', type=bounded(int, 0),
+                         help='seed of the rig, the pose set and the noise, >= 0 (default: the '
+                              'config)')
+    timing = {'move_s': 'time to move to each pose, nothing measured (the robot jumps: this '
+                        'only spaces the poses in scenario time, for air drift and occlusion)',
+              'settle_s': 'wait at each pose before averaging',
+              'average_s': 'averaging window of the tracker readings at each pose'}
+    for name, text in timing.items():
+        collect.add_argument(f'--{name.replace("_", "-")}', dest=name, metavar='S',
+                             type=_field_type(CollectionParams, name),
+                             default=getattr(CollectionParams(), name),
+                             help=f'{text}, in seconds (default %(default)s)')
     identify_p = sub.add_parser('identify', help='estimate the kinematic parameters')
     identify_p.add_argument('--data', type=Path, required=True, help='collection file')
     identify_p.add_argument('--out', type=Path, required=True, help='result file to write')
@@ -488,7 +514,7 @@ def _collect(args: argparse.Namespace) -> int:
     robot = rig.scenario.robot
     seed = rig.scenario.timing.seed
     if args.pose_list is not None:
-        poses = read_pose_list(args.pose_list)
+        poses = _read(read_pose_list, args.pose_list)
         for line in pose_problems(PoseSetParams(), robot, poses):
             print(f'skipped {line}', file=sys.stderr)
         poses = poses[usable(PoseSetParams(), robot, poses)]
@@ -508,7 +534,7 @@ def _collect(args: argparse.Namespace) -> int:
 
 
 def _identify(args: argparse.Namespace) -> int:
-    data = read_data(args.data)
+    data = _read(read_data, args.data)
     params = IdentificationParams(estimate=_names(args.estimate), fix=_names(args.fix),
                                   prior_sigma_length_m=args.prior_length_m,
                                   prior_sigma_angle_rad=args.prior_angle_rad,
@@ -534,8 +560,8 @@ def _identify(args: argparse.Namespace) -> int:
 
 
 def _validate(args: argparse.Namespace) -> int:
-    result = read_result(args.result)
-    data = read_data(args.data)
+    result = _read(read_result, args.result)
+    data = _read(read_data, args.data)
     table = validation_table(result['robot'], result['calibrated_vector'], data)
     print(f'{len(data.stamps_s)} validation poses, position error [um]: mean / RMS / max')
     for key, stats in table.items():
@@ -547,8 +573,8 @@ def _validate(args: argparse.Namespace) -> int:
 
 
 def _export(args: argparse.Namespace) -> int:
-    result = read_result(args.result)
-    data = read_data(args.data)
+    result = _read(read_result, args.result)
+    data = _read(read_data, args.data)
     names = tuple(row['name'] for row in result['estimated'])
     out = args.out_dir
     out.mkdir(parents=True, exist_ok=True)

@@ -2,7 +2,8 @@
 
 Writes ``DIR/summary.md`` and one PNG per aspect the bag has (``overview``, ``positions``,
 ``errors``, ``spot``, ``effort``, ``environment``), and prints the summary. Needs no ROS: the bag
-is read with rosbags. An unreadable bag prints ``error: …`` and exits with status 1.
+is read with rosbags. An unreadable bag prints ``error: …`` and exits with status 1; an output
+folder that cannot be written, with status 2.
 """
 
 from __future__ import annotations
@@ -62,6 +63,10 @@ def run(args: argparse.Namespace) -> int:
     except BagError as err:
         print(f'error: {err}', file=sys.stderr)
         return EXIT_BAG_ERROR
+    except OSError as err:
+        print(f'error: --out {out_dir}: cannot write {err.filename or out_dir}: '
+              f'{err.strerror or err}', file=sys.stderr)
+        return 2
     print(text, end='')
     print(f'wrote {out_dir}/summary.md and its figures')
     return 0
