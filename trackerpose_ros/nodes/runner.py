@@ -23,6 +23,7 @@ from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 
+from trackerpose_ros.nodes.overrides import undeclared_overrides
 from trackerpose_ros.nodes.params import ParameterError
 
 EXIT_BAD_PARAMETER = 2
@@ -94,6 +95,11 @@ def run_nodes(factories: list[tuple[str, Callable[[], Node]]],
                 rclpy.logging.get_logger(name).fatal(str(exc))
                 return EXIT_BAD_PARAMETER
             executor.add_node(nodes[-1])
+        unknown = undeclared_overrides(sys.argv if args is None else args, nodes)
+        for problem in unknown:
+            rclpy.logging.get_logger(nodes[0].get_name()).fatal(problem)
+        if unknown:
+            return EXIT_BAD_PARAMETER
         spin_until_done(executor, nodes, stop)
         code = next((c for c in (getattr(n, 'exit_code', 0) for n in nodes) if c), 0)
     except (KeyboardInterrupt, ExternalShutdownException):
