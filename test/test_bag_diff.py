@@ -15,7 +15,7 @@ from nav_msgs.msg import Odometry
 from rclpy.serialization import serialize_message
 from std_msgs.msg import String
 
-from trackerpose_ros.bag.diff import diff_bags, format_diff
+from trackerpose_ros.bag.diff import TopicsNotInBagsError, diff_bags, format_diff
 from trackerpose_ros.bag.errors import BagError
 from trackerpose_ros.bag.msgtypes import describe
 from trackerpose_ros.bag.writer import BagWriter
@@ -162,6 +162,27 @@ def test_cli_exits_like_diff_and_names_a_broken_bag(bags, tmp_path):
     assert result.returncode == 2 and str(broken) in result.stderr
     with pytest.raises(BagError, match='no such bag'):
         diff_bags(a, tmp_path / 'missing')
+
+
+def test_cli_refuses_a_topic_in_neither_bag_listing_what_the_bags_have(bags):
+    a, b = bags
+    refused = cli(a, b, '--topics', '/nope', ODOM)
+    assert refused.returncode == 2 and refused.stdout == ''
+    assert refused.stderr == (f'error: --topics /nope: in neither bag; A ({a}) has /names, '
+                              f'/odom; B ({b}) has /names, /odom, /only_b\n')
+    with pytest.raises(TopicsNotInBagsError, match='/nope'):
+        diff_bags(a, b, topics=['/nope'])
+    # In one bag only: compared, and a difference.
+    one_sided = cli(a, b, '--topics', ONLY_B)
+    assert one_sided.returncode == 1 and '/only_b: only in bag B' in one_sided.stdout
+
+
+def test_cli_refuses_an_invalid_exclude_regex_as_a_usage_error(bags):
+    refused = cli(*bags, '-x', '[')
+    assert refused.returncode == 2 and refused.stdout == ''
+    assert refused.stderr.startswith("error: -x/--exclude = '[' is not a valid regular "
+                                     'expression: unterminated character set')
+    assert 'Traceback' not in refused.stderr
 
 
 def record_lockstep(tmp_path, name, *options):

@@ -194,6 +194,17 @@ def _run_player(bag: Path, graph: Graph) -> subprocess.CompletedProcess:
          f'bag:={bag}'], env=graph.env, capture_output=True, text=True, timeout=60)
 
 
+def test_start_offset_past_the_end_is_refused_with_the_bags_duration(graph, tmp_path):
+    lone = tmp_path / 'short.mcap'
+    _write_foxglove_mcap(lone, 50)  # 49 steps of 10 ms: 0.49 s
+    run = subprocess.run(
+        [sys.executable, '-m', 'trackerpose_ros.cli', 'bag', 'play', str(lone),
+         '--start-offset', '100'], env=graph.env, capture_output=True, text=True, timeout=60)
+    assert run.returncode == 2, run.stderr
+    assert f'start_offset = 100 s is past the end of {lone}, which lasts 0.49 s' in run.stderr
+    assert 'Traceback' not in run.stderr
+
+
 def test_bag_of_an_unknown_type_is_refused_naming_the_bag_and_the_type(graph, tmp_path):
     bag = tmp_path / 'unknown'
     writer = BagWriter(bag)

@@ -14,18 +14,21 @@ from pathlib import Path
 import pytest
 import rclpy
 import yaml
+from builtin_interfaces.msg import Time
 from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
+from rclpy.duration import Duration
 from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 from rclpy.qos import QoSProfile
 from rclpy.serialization import deserialize_message
+from rosgraph_msgs.msg import Clock
 from std_msgs.msg import String
 
 from trackerpose_ros.bag.loadgen import LOAD, publish_load, stamp_of
 from trackerpose_ros.bag.msgtypes import message_class
 from trackerpose_ros.bag.reading import Bag
-from trackerpose_ros.bag.recorder import FLUSH_INTERVAL_S
+from trackerpose_ros.bag.recorder import FLUSH_INTERVAL_S, MAX_HELD_BEFORE_CLOCK
 from trackerpose_ros.bag.reindex import reindex
 from trackerpose_ros.nodes.qos import MATCH_SETTLE_S
 from trackerpose_ros.testing.domain import DomainLease
@@ -174,6 +177,58 @@ def test_sigkilled_recorder_loses_at_most_its_last_flush_interval(graph, tmp_pat
     # scheduling on a shared machine).
     bound_ns = killed_ns - int((FLUSH_INTERVAL_S + 0.5) * 1e9)
     assert len(texts) >= sum(t <= bound_ns for t in sent) > 0
+
+
+def _received(bag: Path) -> list[tuple[str, int]]:
+    """``(data, receive time [ns])`` of every message in the bag, in bag order."""
+    with Bag(bag) as reader:
+        return [(deserialize_message(d, String).data, t) for _, t, d in reader.messages()]
+
+
+def test_messages_before_the_first_clock_do_not_start_the_bag_before_rig_time(graph, tmp_path):
+    """Under use_sim_time, what comes before the first /clock (as the rig's /diagnostics do) is
+    recorded at rig time, not at 0: the bag starts and ends within the /clock span."""
+    bag = tmp_path / 'sim'
+    recorder = _recorder(graph, f'output:={bag}', 'topics:=[/chatter]', 'use_sim_time:=true')
+    chatter = graph.node.create_publisher(String, '/chatter', QoSProfile(depth=100))
+    clock = graph.node.create_publisher(Clock, '/clock', QoSProfile(depth=10))
+    wait_recorder_matched(graph, chatter)
+    graph.until(lambda: clock.get_subscription_count() > 0, 20, "recorder's /clock subscription")
+    for i in range(5):
+        chatter.publish(String(data=f'early {i}'))
+    assert chatter.wait_for_all_acked(Duration(seconds=10))  # in the recorder before any /clock
+    first_clock_s = 5
+    for i in range(5):
+        clock.publish(Clock(clock=Time(sec=first_clock_s + i)))
+        chatter.publish(String(data=f'late {i}'))
+    assert chatter.wait_for_all_acked(Duration(seconds=10))
+    output = _stop(recorder)
+    assert recorder.returncode == 0, output
+    received = _received(bag)
+    assert [text for text, _ in received] == [f'early {i}' for i in range(5)] + [
+        f'late {i}' for i in range(5)]
+    assert all(first_clock_s * 10**9 <= t <= (first_clock_s + 4) * 10**9 for _, t in received)
+    with Bag(bag) as reader:
+        assert reader.start_ns >= first_clock_s * 10**9
+
+
+def test_without_a_clock_held_messages_are_written_at_time_0_beyond_the_bound(graph, tmp_path):
+    """Under use_sim_time with no /clock at all, the messages held for it are bounded: past
+    MAX_HELD_BEFORE_CLOCK they are written (at time 0, with a warning) and survive a SIGKILL."""
+    bag = tmp_path / 'no_clock'
+    recorder = _recorder(graph, f'output:={bag}', 'topics:=[/chatter]', 'use_sim_time:=true')
+    chatter = graph.node.create_publisher(String, '/chatter', QoSProfile(depth=2000))
+    wait_recorder_matched(graph, chatter)
+    _publish_paced(chatter, MAX_HELD_BEFORE_CLOCK + 100, 2000.0)
+    assert chatter.wait_for_all_acked(Duration(seconds=10))
+    time.sleep(FLUSH_INTERVAL_S + 0.5)  # the bounded part is written and flushed by now
+    recorder.kill()
+    output, _ = recorder.communicate(timeout=10)
+    assert f'no /clock after {MAX_HELD_BEFORE_CLOCK} messages' in output
+    reindex(bag)
+    received = _received(bag)
+    assert [text for text, _ in received] == [str(i) for i in range(MAX_HELD_BEFORE_CLOCK)]
+    assert {t for _, t in received} == {0}
 
 
 def _limit_file_size():

@@ -1,6 +1,7 @@
 """Broken bags: truncated MCAP, missing metadata.yaml, interrupted sqlite3 — a clear error
 naming the path, and ``reindex`` restoring what was written."""
 
+import argparse
 import shutil
 import subprocess
 import sys
@@ -13,12 +14,14 @@ from mcap_ros2.decoder import DecoderFactory
 from rclpy.serialization import deserialize_message, serialize_message
 from std_msgs.msg import String
 
+from trackerpose_ros.bag import cli
 from trackerpose_ros.bag.errors import BagError
 from trackerpose_ros.bag.msgtypes import describe
 from trackerpose_ros.bag.reading import Bag
 from trackerpose_ros.bag.reindex import BACKUP_SUFFIX, reindex
 from trackerpose_ros.bag.writer import BagWriter
 
+FIXTURES = Path(__file__).resolve().parent / 'fixtures' / 'bags'  # rosbag2's own
 TYPE = 'std_msgs/msg/String'
 T0_NS = 1_700_000_000_000_000_000
 STEP_NS = 1_000_000
@@ -127,6 +130,9 @@ os._exit(0)  # like SIGKILL: the open transaction is never committed
 def test_reindex_of_an_interrupted_sqlite3_bag_keeps_the_committed_messages(tmp_path):
     bag = tmp_path / 'db'
     subprocess.run([sys.executable, '-c', _KILLED_SQLITE, str(bag)], check=True, timeout=60)
+    assert (bag / 'db_0.db3-journal').exists()  # what reindex rolls back
+    with pytest.raises(BagError, match=f'no metadata.yaml.*trackerpose bag reindex {bag}'):
+        Bag(bag)
     reindex(bag)
     texts = _texts(bag)
     assert texts == [str(i) + 'x' * 500 for i in range(3000)]
@@ -135,3 +141,34 @@ def test_reindex_of_an_interrupted_sqlite3_bag_keeps_the_committed_messages(tmp_
 def test_reindex_of_a_folder_without_storage_files_names_it(tmp_path):
     with pytest.raises(BagError, match=f'{tmp_path}: no .mcap or .db3 files'):
         reindex(tmp_path)
+
+
+def _info(path: str | Path, capsys) -> tuple[int, str]:
+    parser = argparse.ArgumentParser()
+    cli.add_arguments(parser)
+    status = cli.run(parser.parse_args(['info', str(path)]))
+    return status, capsys.readouterr().err
+
+
+def test_info_of_a_folder_without_bag_files_says_so_without_a_reindex_hint(tmp_path, capsys):
+    empty = tmp_path / 'empty'
+    empty.mkdir()
+    assert _info(f'{empty}/', capsys) == (
+        1, f'error: {empty}: not a bag (no metadata.yaml, no .mcap or .db3 files)\n')
+
+
+def test_damaged_sqlite3_file_is_not_sent_to_reindex_which_cannot_repair_it(tmp_path, capsys):
+    bag = tmp_path / 'cut_db'
+    shutil.copytree(FIXTURES / 'cdr_test_sqlite3', bag)
+    database = bag / 'cdr_test_0.db3'
+    for path in (bag, database, bag / 'metadata.yaml'):  # the fixture is read-only
+        path.chmod(0o755)
+    _cut(database, 0.2)  # no journal beside it: nothing to roll back
+    status, err = _info(bag, capsys)
+    assert status == 1 and err.startswith(f'error: {database}: cannot be read (')
+    assert err.endswith('`trackerpose bag reindex` cannot repair it\n')
+    (bag / 'metadata.yaml').unlink()
+    assert _info(bag, capsys)[1] == err  # the damaged file, not the missing metadata
+    # Reindex indeed cannot: the hint would have sent the user in a circle.
+    with pytest.raises(BagError, match=f'{database}: cannot be indexed'):
+        reindex(bag)

@@ -3,7 +3,8 @@
 ``record`` and ``play`` run the ``bag_recorder`` / ``bag_player`` nodes in this process with the
 options as their parameters; ``info``, ``reindex`` and ``diff`` need no ROS. Expected failures
 print one line naming the path (``error: …``) and exit with status 1 (2 for a bad option);
-``diff`` exits like diff(1): 0 identical, 1 different, 2 a bag cannot be read.
+``diff`` exits like diff(1): 0 identical, 1 different, 2 a bag cannot be read or an option is
+wrong (a topic in neither bag, a bad regex).
 """
 
 from __future__ import annotations
@@ -17,10 +18,22 @@ from pathlib import Path
 
 from rclpy.parameter import Parameter
 
-from trackerpose_ros.bag.diff import DEFAULT_EXCLUDE, as_dict, diff_bags, format_diff
+from trackerpose_ros.bag.diff import (
+    DEFAULT_EXCLUDE,
+    TopicsNotInBagsError,
+    as_dict,
+    diff_bags,
+    format_diff,
+)
 from trackerpose_ros.bag.errors import BagError
 from trackerpose_ros.bag.info import format_info
-from trackerpose_ros.bag.options import COMPRESSIONS, STORAGES, PlayOptions, RecordOptions
+from trackerpose_ros.bag.options import (
+    COMPRESSIONS,
+    STORAGES,
+    PlayOptions,
+    RecordOptions,
+    check_regex,
+)
 from trackerpose_ros.bag.reading import Bag
 from trackerpose_ros.bag.reindex import reindex
 from trackerpose_ros.bag.runner import EXIT_BAG_ERROR, run_bag_node
@@ -84,7 +97,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def _add_diff(sub) -> None:
     p = sub.add_parser('diff', help='compare two bags message by message (exit 0 identical, '
-                       '1 different, 2 unreadable)',
+                       '1 different, 2 unreadable or bad option)',
                        description='Match the messages of each topic by header stamp (else by '
                        'order) and compare them field by field; receive times are ignored.')
     p.add_argument('bag_a', metavar='A', help='bag folder, or a lone .mcap / .db3 file')
@@ -159,12 +172,26 @@ def _reindex(path: str) -> int:
 EXIT_DIFFERENT, EXIT_UNREADABLE = 1, 2
 
 
-def _diff(args: argparse.Namespace) -> int:
+def _diff_option_error(args: argparse.Namespace) -> str:
+    """What is wrong with the options of ``bag diff`` ('' if nothing)."""
     if not args.tolerance >= 0.0:
-        print(f'error: --tolerance must be >= 0, got {args.tolerance}', file=sys.stderr)
+        return f'--tolerance must be >= 0, got {args.tolerance}'
+    try:
+        check_regex('-x/--exclude', args.exclude)
+    except ValueError as err:
+        return str(err)
+    return ''
+
+
+def _diff(args: argparse.Namespace) -> int:
+    if option_error := _diff_option_error(args):
+        print(f'error: {option_error}', file=sys.stderr)
         return EXIT_BAD_PARAMETER
     try:
         diffs = diff_bags(args.bag_a, args.bag_b, args.topics, args.exclude, args.tolerance)
+    except TopicsNotInBagsError as err:
+        print(f'error: --topics {err}', file=sys.stderr)
+        return EXIT_BAD_PARAMETER
     except BagError as err:
         print(f'error: {err}', file=sys.stderr)
         return EXIT_UNREADABLE

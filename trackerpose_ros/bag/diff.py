@@ -33,6 +33,10 @@ DEFAULT_EXCLUDE = r'^/(rosout|parameter_events|diagnostics)$'
 STAMPED_FIRST_FIELDS = ('std_msgs/msg/Header', 'builtin_interfaces/msg/Time')
 
 
+class TopicsNotInBagsError(ValueError):
+    """Topics asked for that neither bag has: nothing to compare them by."""
+
+
 @dataclass(frozen=True)
 class FieldDifference:
     """One message pair's first differing field."""
@@ -184,12 +188,23 @@ def diff_bags(path_a: str, path_b: str, topics: Sequence[str] | None = None,
     ------
     BagError
         A bag cannot be opened or read (the message names its path).
+    TopicsNotInBagsError
+        A topic of ``topics`` is in neither bag (the message names it and the bags' topics).
+    re.error
+        ``exclude`` is not a regular expression.
     """
     pattern = re.compile(exclude) if exclude else None
     # A store of its own: the bags' definitions go into it, not into the process's typestore().
     store = get_typestore(Stores.ROS2_JAZZY)
     with Bag(path_a) as bag_a, Bag(path_b) as bag_b:
         topics_a, topics_b = bag_a.topics, bag_b.topics
+        # A topic in one bag only is a difference; in neither, there is nothing to compare.
+        absent = sorted(set(topics or ()) - topics_a.keys() - topics_b.keys())
+        if absent:
+            raise TopicsNotInBagsError(
+                f'{", ".join(absent)}: in neither bag; A ({path_a}) has '
+                f'{", ".join(sorted(topics_a)) or "no topics"}; B ({path_b}) has '
+                f'{", ".join(sorted(topics_b)) or "no topics"}')
         names = sorted(set(topics) if topics is not None else
                        {n for n in (*topics_a, *topics_b) if not (pattern and pattern.search(n))})
         diffs, comparers, stamped = {}, {}, {}

@@ -25,7 +25,8 @@ def _topic_names(label: str, names: tuple[str, ...]) -> None:
             raise ValueError(f'{label} must be a list of topic names, got {name!r}')
 
 
-def _regex(label: str, pattern: str) -> None:
+def check_regex(label: str, pattern: str) -> None:
+    """``ValueError`` naming ``label`` and the error if ``pattern`` is not a regular expression."""
     try:
         re.compile(pattern)
     except re.error as err:
@@ -58,8 +59,8 @@ class RecordOptions:
         validate(self)
         _topic_names('topics', self.topics)
         object.__setattr__(self, 'topics', tuple(absolute(t) for t in self.topics))
-        _regex('regex', self.regex)
-        _regex('exclude_regex', self.exclude_regex)
+        check_regex('regex', self.regex)
+        check_regex('exclude_regex', self.exclude_regex)
         if not (self.all_topics or self.topics or self.regex):
             raise ValueError('nothing to record: set topics, all_topics or regex')
         if self.compression != 'none' and self.storage != 'mcap':

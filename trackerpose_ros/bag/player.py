@@ -25,6 +25,7 @@ from trackerpose_ros.bag.msgtypes import UnknownTypeError, message_class
 from trackerpose_ros.bag.options import PlayOptions, absolute, parse_remaps
 from trackerpose_ros.bag.qos import offer_for_recorded
 from trackerpose_ros.bag.reading import Bag
+from trackerpose_ros.nodes.params import ParameterError
 
 _NS_PER_S = 1_000_000_000
 # How long the end of playback waits, in all, for subscribers to acknowledge the last messages.
@@ -91,6 +92,8 @@ class Player:
     ------
     BagError
         The bag cannot be opened, or none of its (selected) topics can be published.
+    ParameterError
+        ``start_offset`` is past the end of the bag.
     """
 
     def __init__(self, node: Node, options: PlayOptions) -> None:
@@ -98,6 +101,11 @@ class Player:
         self._options = options
         self._bag = Bag(options.bag)
         self._start_ns = self._bag.start_ns + round(options.start_offset * _NS_PER_S)
+        if self._start_ns > self._bag.end_ns:
+            duration_s = (self._bag.end_ns - self._bag.start_ns) / _NS_PER_S
+            self._bag.close()
+            raise ParameterError(f'start_offset = {options.start_offset:g} s is past the end of '
+                                 f'{self._bag.path}, which lasts {duration_s:.9g} s')
         self._publishers = self._create_publishers(parse_remaps(options.remap))
         self._clock = PlaybackClock(self._start_ns, options.rate, options.start_paused)
         self._cv = threading.Condition()

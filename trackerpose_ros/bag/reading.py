@@ -31,22 +31,55 @@ class BagTopic:
     connections: list[Connection]
 
 
+def _storage_files(bag_dir: Path) -> list[Path]:
+    return sorted(p for s in STORAGE_SUFFIX.values() for p in bag_dir.glob(f'*{s}'))
+
+
+def _reindex_can_repair(path: Path) -> bool:
+    """Reindex finishes a cut MCAP file, and lets sqlite3 recover an interrupted transaction from
+    the journal or write-ahead log beside the file; a damaged sqlite3 file without either it
+    cannot repair."""
+    return path.suffix != STORAGE_SUFFIX['sqlite3'] or any(
+        path.with_name(path.name + log).exists() for log in ('-journal', '-wal'))
+
+
 def _damaged(path: Path, err: Exception, bag_dir: Path | None) -> BagError:
+    if not _reindex_can_repair(path):
+        return BagError(f'{path}: cannot be read ({err}); the sqlite3 file is damaged, and '
+                        '`trackerpose bag reindex` cannot repair it')
     remedy = (f'rebuild it with `trackerpose bag reindex {bag_dir}`' if bag_dir is not None
               else 'put it in a folder of its own and run `trackerpose bag reindex FOLDER`')
     return BagError(f'{path}: cannot be read ({err}); the file is unfinished (recording was '
                     f'interrupted) or damaged: {remedy}')
 
 
-def _diagnose(bag_dir: Path, err: ReaderError) -> BagError:
-    """Name the storage file of ``bag_dir`` that rosbags could not open."""
-    for path in sorted(p for s in STORAGE_SUFFIX.values() for p in bag_dir.glob(f'*{s}')):
+def _first_unreadable(bag_dir: Path, paths: list[Path]) -> BagError | None:
+    """The error naming the first of the files ``paths`` of ``bag_dir`` that rosbags cannot
+    open, if any."""
+    for path in paths:
         try:
             with Reader(path):
                 pass
-        except ReaderError as file_err:
-            return _damaged(path, file_err, bag_dir)
-    return BagError(f'{bag_dir}: cannot be read: {err}')
+        except ReaderError as err:
+            return _damaged(path, err, bag_dir)
+    return None
+
+
+def _diagnose(bag_dir: Path, err: ReaderError) -> BagError:
+    """Name the storage file of ``bag_dir`` that rosbags could not open."""
+    return _first_unreadable(bag_dir, _storage_files(bag_dir)) or BagError(
+        f'{bag_dir}: cannot be read: {err}')
+
+
+def _without_metadata(bag_dir: Path) -> BagError:
+    """Why a folder without ``metadata.yaml`` cannot be read, and whether reindex can help."""
+    files = _storage_files(bag_dir)
+    if not files:
+        return BagError(f'{bag_dir}: not a bag (no metadata.yaml, no .mcap or .db3 files)')
+    unrepairable = [p for p in files if not _reindex_can_repair(p)]
+    return _first_unreadable(bag_dir, unrepairable) or BagError(
+        f'{bag_dir}: no metadata.yaml; if recording was interrupted, rebuild it with '
+        f'`trackerpose bag reindex {bag_dir}`')
 
 
 class Bag:
@@ -64,8 +97,7 @@ class Bag:
             raise BagError(f'{self.path}: no such bag folder or file')
         if self.path.is_dir():
             if not (self.path / 'metadata.yaml').is_file():
-                raise BagError(f'{self.path}: no metadata.yaml; if recording was interrupted, '
-                               f'rebuild it with `trackerpose bag reindex {self.path}`')
+                raise _without_metadata(self.path)
         elif self.path.suffix not in _STORAGE_OF_SUFFIX:
             raise BagError(f'{self.path}: not a bag (expected a folder, .mcap or .db3)')
         self._reader = Reader(self.path)

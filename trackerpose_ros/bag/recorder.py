@@ -5,7 +5,8 @@ publisher gets a raw subscription (serialized bytes, nothing re-encoded) with a 
 every offer can serve, and is declared in the bag with its type, definition, hash and the
 offered profiles of its publishers. Callbacks only stamp a message with the receive time (the
 node clock: simulated time under ``use_sim_time``) and queue it; a writer thread writes the
-queue and flushes the bag every :data:`FLUSH_INTERVAL_S`.
+queue and flushes the bag every :data:`FLUSH_INTERVAL_S`. Under ``use_sim_time``, messages
+received before the first ``/clock`` are held and stamped with the first rig time after it.
 
 Loss bound after SIGKILL: what was received in the last :data:`FLUSH_INTERVAL_S` (plus the
 queue backlog, reported as ``max_backlog``); everything flushed before is recoverable with
@@ -39,6 +40,10 @@ DRAIN_QUIET_S = 0.1
 DRAIN_MAX_S = 1.0
 # Subscription history: absorbs a stall of the executor of up to 1 s of a 1 kHz topic.
 SUBSCRIPTION_DEPTH = 1000
+# Under use_sim_time, at most this many messages wait for the first /clock (a lockstep rig run
+# sends ~130 before it); beyond it they are written at time 0, so memory and the loss at a
+# SIGKILL stay bounded when /clock never comes.
+MAX_HELD_BEFORE_CLOCK = 1000
 _NS_PER_S = 1_000_000_000
 _STOP = object()
 
@@ -75,6 +80,7 @@ class Recorder:
         self._queue: SimpleQueue = SimpleQueue()
         self._subscriptions = {}
         self._skipped: set[str] = set()
+        self._before_clock: list[tuple[int, bytes]] = []
         self.error: BagError | None = None
         self.received = 0
         self.max_backlog = 0
@@ -113,16 +119,40 @@ class Recorder:
                                  graph_hash if graph_hash.startswith('RIHS01_') else type_hash,
                                  [to_bag_qos(o.qos_profile) for o in offers]))
         index = len(self._subscriptions)
-        clock, put = self._clock, self._queue.put
+        clock, put, before_clock = self._clock, self._queue.put, self._before_clock
 
         def on_message(data: bytes) -> None:
-            put((index, clock.now().nanoseconds, data))
             self.received += 1
+            time_ns = clock.now().nanoseconds
+            # Time 0 is ROS's "clock not started": under use_sim_time, before the first /clock
+            # (e.g. /diagnostics on a wall-clock timer while the rig waits for its subscribers).
+            # There is no rig time to give such a message, and 0 would start the bag long before
+            # the rig's clock does. rosbag2 does not subscribe until /clock has started, but the
+            # rig's trigger clock starts /clock only once the recorder has subscribed: hold the
+            # message and stamp it with the rig time at the next message (the latest /clock: in
+            # the rig the first one, as /clock itself and 1 kHz topics follow it at once).
+            if not time_ns:
+                before_clock.append((index, data))
+                if len(before_clock) >= MAX_HELD_BEFORE_CLOCK:
+                    self._node.get_logger().warning(
+                        f'use_sim_time, but no /clock after {MAX_HELD_BEFORE_CLOCK} messages: '
+                        'recording them at time 0', once=True)
+                    self._release_before_clock(0)
+                return
+            if before_clock:
+                self._release_before_clock(time_ns)
+            put((index, time_ns, data))
 
         self._subscriptions[name] = self._node.create_subscription(
             msg_class, name, on_message,
             request_for_offers([o.qos_profile for o in offers], SUBSCRIPTION_DEPTH), raw=True)
         self._node.get_logger().info(f'recording {name} ({msgtype})')
+
+    def _release_before_clock(self, time_ns: int) -> None:
+        """Queue the messages held for the clock to start, stamped ``time_ns``, in order."""
+        for index, data in self._before_clock:
+            self._queue.put((index, time_ns, data))
+        self._before_clock.clear()
 
     def _write_loop(self) -> None:
         next_flush = time.monotonic() + FLUSH_INTERVAL_S
@@ -170,6 +200,9 @@ class Recorder:
         self._timer.cancel()
         for subscription in self._subscriptions.values():
             self._node.destroy_subscription(subscription)
+        # Still held only if no message came after the first /clock: stamped with the clock now
+        # (still 0 if it never started: then the bag has no rig time at all).
+        self._release_before_clock(self._clock.now().nanoseconds)
         self._queue.put(_STOP)
         self._thread.join()
         if self.error is not None:
