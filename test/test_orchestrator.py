@@ -400,6 +400,19 @@ def test_bad_plans_are_rejected_naming_the_culprit(tmp_path, kwargs, message):
         plan_rig(config, tmp_path, **kwargs)
 
 
+def test_a_record_folder_or_calibration_file_a_node_would_refuse_is_refused_first(tmp_path):
+    config = cfg.load_rig_config(cfg.default_config_path())
+    with pytest.raises(ValueError, match='--record .*: already exists; a bag folder must be new'):
+        plan_rig(config, tmp_path / 'run', record_dir=tmp_path)
+    missing = cfg.apply_set(
+        config, [f'environment_compensator.calibration_file={tmp_path}/no.yaml'])
+    with pytest.raises(ValueError, match='parameter environment_compensator.calibration_file: '
+                                         'cannot read calibration file .*no.yaml'):
+        plan_rig(missing, tmp_path / 'run')
+    # Another host's file is that host's business.
+    plan_rig(missing, tmp_path / 'run', remote=['environment_compensator'])
+
+
 def test_node_parameters_are_checked_against_the_schema_before_anything_starts(tmp_path):
     config = cfg.apply_set(cfg.merge_config({}, {'fpga_centroid': {}}),
                            ['fpga_centroid.effective_length=5.0'])
@@ -468,6 +481,27 @@ def test_a_node_failing_at_start_up_is_reported_with_its_message(fake, tmp_path,
     with pytest.raises(RigError, match='(?s)fpga_centroid exited during start-up with code 2.*'
                                        r'\[fpga_centroid\] bad parameter exit_code'):
         rig.start()
+
+
+def test_a_failed_start_stops_a_node_not_yet_up_with_sigterm(fake, tmp_path, domain):
+    # SIGINT would give a node still importing a KeyboardInterrupt traceback in the log.
+    seen = tmp_path / 'signal.txt'
+    catcher = textwrap.dedent(f'''
+        import pathlib, signal, time
+        def note(number, _frame):
+            pathlib.Path({str(seen)!r}).write_text(signal.Signals(number).name)
+            raise SystemExit(0)
+        signal.signal(signal.SIGINT, note)
+        signal.signal(signal.SIGTERM, note)
+        time.sleep(60)''')
+    config = fake_config(fake, trigger_clock={'role': 'clock'},
+                         fpga_centroid={'role': 'crash', 'exit_code': 2})
+    config = cfg.merge_config(config, {'robot_motion': {
+        'command': [sys.executable, '-c', catcher], 'samples_trigger': False}})
+    rig = Rig(plan_rig(config, tmp_path / 'run'))
+    with pytest.raises(RigError, match='fpga_centroid exited during start-up'):
+        rig.start()
+    assert seen.read_text() == 'SIGTERM'
 
 
 def test_a_node_that_never_joins_the_graph_times_out_by_name(fake, tmp_path, domain):
@@ -542,6 +576,25 @@ def test_cli_run_prefixes_output_and_prints_the_topic_summary(fake, tmp_path, do
         'robot_motion is truth')
 
 
+def test_cli_removes_its_temporary_run_directory_after_a_normal_end_only(fake, tmp_path, domain):
+    def run(config):
+        result = subprocess.run(
+            [sys.executable, '-m', 'trackerpose_ros.cli', 'rig', '--config',
+             str(write_config(tmp_path / 'rig.yaml', config)), '--duration', '0.5', '--clock',
+             'lockstep'], capture_output=True, text=True, timeout=60, cwd=tmp_path)
+        run_dir = Path(result.stdout.split('run directory ')[1].split(';')[0])
+        return result, run_dir
+    ok, run_dir = run(fake_config(fake, trigger_clock={'role': 'clock'},
+                                  robot_motion={'role': 'truth'}))
+    assert ok.returncode == 0, ok.stdout + ok.stderr
+    assert not run_dir.exists()
+    failed, run_dir = run(fake_config(fake, trigger_clock={'role': 'clock'},
+                                      fpga_centroid={'role': 'crash', 'exit_code': 2}))
+    assert failed.returncode == 1
+    assert (run_dir / 'logs' / 'fpga_centroid.log').exists()
+    assert f'params file and logs kept in {run_dir}' in failed.stderr
+
+
 @pytest.mark.parametrize('signum, code', [(signal.SIGINT, 130), (signal.SIGTERM, 143)])
 def test_cli_stops_every_node_within_5_s_on_a_signal(fake, tmp_path, domain, signum, code):
     config = fake_config(fake, trigger_clock={'role': 'clock', 'duration_s': 600.0},
@@ -605,7 +658,7 @@ def test_cli_seed_sets_every_nodes_seed_and_a_wrong_one_is_named(tmp_path):
     params = yaml.safe_load((tmp_path / 'run' / 'params.yaml').read_text())
     assert params['/**']['ros__parameters']['seed'] == 9
     bad = dry_run('--seed', '-3')
-    assert bad.returncode == 2 and 'seed = -3 is outside the allowed range' in bad.stderr
+    assert bad.returncode == 2 and "argument --seed: must be >= 0, got '-3'" in bad.stderr
 
 
 def test_umbrella_help_lists_the_existing_subcommands():

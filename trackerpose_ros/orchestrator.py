@@ -36,6 +36,7 @@ import importlib.util
 import os
 import selectors
 import shlex
+import shutil
 import signal
 import subprocess
 import sys
@@ -51,12 +52,14 @@ from typing import Any, TextIO
 
 from trackerpose_ros import config as cfg
 from trackerpose_ros.cdr import header_stamp_ns
+from trackerpose_ros.cli import bounded
 from trackerpose_ros.core.params import from_mapping, param, validate
 from trackerpose_ros.graph import NODE_NAMES, TRIGGER_CLOCK
 from trackerpose_ros.text_table import text_table
 from trackerpose_ros.wiring import node_role, set_param, wire_trigger_clock
 
 BAG_RECORDER = 'bag_recorder'
+COMPENSATOR = 'environment_compensator'
 TRIGGER_TOPIC = '/rig/trigger'
 DISCOVERY_RANGES = ('localhost', 'subnet', 'off', 'system_default')
 _PR_SET_PDEATHSIG = 1
@@ -305,8 +308,10 @@ def plan_rig(config: Mapping[str, Any], run_dir: str | Path, *,
         raise ValueError(f'section /**: {", ".join(shared_keys)} may only be set per node')
     from trackerpose_ros.schema import check_config  # imports every block: only when planning
 
-    check_config({n: s for n, s in config.items()
-                  if n == cfg.SHARED or (n in local and n not in commands and 'command' not in s)})
+    own_sections = {n: s for n, s in config.items()
+                    if n in local and n not in commands and 'command' not in s}
+    check_config({n: s for n, s in config.items() if n == cfg.SHARED or n in own_sections})
+    _check_files(own_sections, record_dir)
     run_dir = Path(run_dir).resolve()
     params_file = cfg.write_params_file(config, run_dir / 'params.yaml')
     own = [n for n in local if n not in commands and config[n].get('command') is None]
@@ -328,6 +333,22 @@ def plan_rig(config: Mapping[str, Any], run_dir: str | Path, *,
         argv += ['--ros-args', '-r', f'__node:={name}', '--params-file', str(params_file)]
         launches.append(NodeLaunch(name, tuple(argv), _restart_policy(config, name)))
     return RigPlan(config, tuple(launches), tuple(remote), run_dir, params_file)
+
+
+def _check_files(sections: Mapping[str, Mapping[str, Any]], record_dir: str | Path | None) -> None:
+    """What a node would only find out after every node has started: a ``--record`` folder that
+    exists already (a bag folder must be new) and a calibration file that cannot be read
+    (``ValueError`` naming the option or the parameter)."""
+    if record_dir is not None and Path(record_dir).exists():
+        raise ValueError(f'--record {record_dir}: already exists; a bag folder must be new')
+    path = ((sections.get(COMPENSATOR) or {}).get(cfg.PARAMS) or {}).get('calibration_file')
+    if path:
+        from trackerpose_ros.calibration.files import load_calibration
+
+        try:
+            load_calibration(path)
+        except ValueError as exc:
+            raise ValueError(f'parameter {COMPENSATOR}.calibration_file: {exc}') from None
 
 
 # Fast DDS re-announces a participant every 3 s by default, and on this machine the first
@@ -720,6 +741,7 @@ class _Child:
     restarts: int = 0
     restart_at: float | None = None
     pids: list[int] = field(default_factory=list)
+    up: bool = False  # every node of it seen in the ROS graph (since its last spawn)
 
 
 def describe_exit(code: int) -> str:
@@ -886,8 +908,11 @@ class Rig:
             atexit.unregister(self.stop)
             live = [c.proc for c in self._children.values()
                     if c.proc is not None and c.proc.poll() is None]
-            for proc in live:
-                _killpg(proc.pid, signal.SIGINT)
+            for child in self._children.values():
+                if child.proc is not None and child.proc.poll() is None:
+                    # A node still starting (importing, not yet in the graph) would print a
+                    # KeyboardInterrupt traceback for SIGINT; SIGTERM ends it quietly.
+                    _killpg(child.proc.pid, signal.SIGINT if child.up else signal.SIGTERM)
             deadline = time.monotonic() + self._stop_timeout_s
             for proc in live:
                 with contextlib.suppress(subprocess.TimeoutExpired):
@@ -929,6 +954,7 @@ class Rig:
         name = child.launch.name
         if child.restarts:
             self.say(f'restarting {name} ({child.restarts}/{child.launch.restart.restart_limit})')
+        child.up = False
         child.proc = subprocess.Popen(
             child.launch.argv, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE,
             stderr=subprocess.STDOUT, env=child_environment(), start_new_session=True,
@@ -974,6 +1000,8 @@ class Rig:
                     raise RigError(f'node {name} exited during start-up with '
                                    f'{describe_exit(child.proc.returncode)}:\n{tail}')
             visible, subscribed = self._session.call(self._graph)
+            for child in self._children.values():
+                child.up = child.up or all(n in visible for n in child.launch.nodes)
             missing = [f'{n} (not in the ROS graph)' for n in members if n not in visible]
             missing += [f'{n} (not subscribed to {TRIGGER_TOPIC})' for n in sorted(samplers)
                         if n in visible and n not in subscribed]
@@ -1032,7 +1060,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--pace', type=float, metavar='F',
                         help='with --clock lockstep: never faster than F rig seconds per wall '
                              'second (1 = real time; trigger_clock.lockstep_max_real_time_factor)')
-    parser.add_argument('--seed', type=int, metavar='N',
+    parser.add_argument('--seed', type=bounded(int, 0), metavar='N',
                         help='master seed of every random source (all.seed; default 42)')
     parser.add_argument('--set', nargs='+', action='extend', default=[], dest='sets',
                         metavar='NODE.PARAM=VALUE',
@@ -1050,7 +1078,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              'the default groups (control loop; sensors; estimators)')
     parser.add_argument('--record', type=Path, metavar='DIR', help='record all topics to DIR')
     parser.add_argument('--run-dir', type=Path, metavar='DIR',
-                        help='params file and logs (default: a fresh temporary directory)')
+                        help='params file and logs (default: a fresh temporary directory, '
+                             'removed after a run that ends normally)')
     parser.add_argument('--summary', action='store_true',
                         help='print per-topic counts, rates and stamps at the end')
     parser.add_argument('--domain-id', type=int, metavar='N', help='ROS_DOMAIN_ID of the rig')
@@ -1138,4 +1167,9 @@ def run(args: argparse.Namespace) -> int:
         print(rig.counter.table())
     if outcome.code == 1:
         print(f'trackerpose rig: error: {outcome.reason}', file=sys.stderr)
+    if args.run_dir is None:
+        if outcome.code == 0:
+            shutil.rmtree(plan.run_dir, ignore_errors=True)
+        else:
+            print(f'trackerpose rig: params file and logs kept in {plan.run_dir}', file=sys.stderr)
     return outcome.code
