@@ -194,6 +194,14 @@ def test_explicit_redundant_set_without_prior_is_refused():
                     rc.IdentificationParams(estimate=('d2', 'd4', 'a2')))
 
 
+def test_as_many_residuals_as_unknowns_is_refused_not_reported_with_zero_uncertainty():
+    # 3 poses span 9 directions: the default selection keeps 9 parameters for 9 residuals, an
+    # exact fit whatever the errors (σ0 = 0, every uncertainty ±0).
+    with pytest.raises(ValueError, match='9 residuals .* for 9 estimated parameters: no '
+                                         'redundancy.*use at least 4 points'):
+        rc.identify(ROBOT, _exact(ROBOT, _poses(3, 12)))
+
+
 def test_equal_priors_split_a_redundant_sum_evenly():
     q = _poses(40, 11)
     auto = rc.identify(ROBOT, _exact(ROBOT, q)).names

@@ -364,7 +364,8 @@ def identify(robot: RobotParams, observations: Observations,
     ------
     ValueError
         If ``params.estimate`` names parameters that are redundant together and no prior
-        covers them, or there are fewer residuals than estimated parameters.
+        covers them, or there are no more residuals (points and priors) than estimated
+        parameters.
     """
     q = check_shape('joint_positions_rad', observations.joint_positions_rad, (-1, 6))
     z = check_shape('points_m', observations.points_m, (len(q), 3))
@@ -388,9 +389,15 @@ def identify(robot: RobotParams, observations: Observations,
     columns = np.array([INDEX[n] for n in names])
     prior = _prior_sigmas(names, params)
     with_prior = prior > 0.0
-    if 3 * len(q) + int(with_prior.sum()) < len(names):
-        raise ValueError(f'{len(q)} points give {3 * len(q)} residuals, fewer than the '
-                         f'{len(names)} estimated parameters')
+    redundancy = 3 * len(q) + int(with_prior.sum()) - len(names)
+    if redundancy <= 0:
+        # With no more residuals than unknowns the fit is exact whatever the errors: the
+        # residuals are zero, so neither σ0 nor a check of the model comes out of it.
+        needed = (len(names) - int(with_prior.sum())) // 3 + 1
+        raise ValueError(f'{len(q)} points give {3 * len(q)} residuals '
+                         f'(+{int(with_prior.sum())} priors) for {len(names)} estimated '
+                         f'parameters: no redundancy to estimate their uncertainty or check the '
+                         f'fit; use at least {needed} points')
 
     def full(delta: np.ndarray) -> np.ndarray:
         x = x0.copy()
