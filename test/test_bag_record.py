@@ -260,6 +260,17 @@ def test_full_disk_stops_the_recorder_with_an_error_naming_the_file(graph, tmp_p
     assert len(texts) > 50
 
 
+def test_nothing_to_record_names_the_options_and_the_parameters(tmp_path):
+    run = subprocess.run([sys.executable, '-c', BAG_CLI, 'record', '-o', str(tmp_path / 'bag')],
+                         capture_output=True, text=True, timeout=60)
+    assert run.returncode == 2
+    assert run.stderr.startswith('error: nothing to record: ')
+    assert len(run.stderr.splitlines()) == 1
+    for name in ('--topics', '-a', '-e', 'topics:=', 'all_topics:=true', 'regex:='):
+        assert name in run.stderr
+    assert not (tmp_path / 'bag').exists()
+
+
 def test_bad_parameter_is_refused_naming_it_and_the_allowed_values(graph, tmp_path):
     run = subprocess.run(
         [sys.executable, '-m', 'trackerpose_ros.nodes.bag_recorder', '--ros-args', '-p',

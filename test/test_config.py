@@ -2,6 +2,8 @@
 
 import os
 import re
+import subprocess
+import sys
 import textwrap
 from pathlib import Path
 
@@ -194,3 +196,77 @@ def test_shipped_rig_config_names_only_known_nodes():
     config = cfg.load_rig_config(cfg.default_config_path())
     assert config['/**']['ros__parameters']['use_sim_time'] is True
     assert set(cfg.node_names(config)) <= set(NODE_NAMES)
+
+
+def rig_dry_run(tmp_path: Path, *args: str) -> subprocess.CompletedProcess:
+    """``trackerpose rig ARGS --dry-run`` (nothing is started)."""
+    return subprocess.run([sys.executable, '-m', 'trackerpose_ros.cli', 'rig', *args, '--dry-run',
+                           '--run-dir', str(tmp_path / 'run')],
+                          capture_output=True, text=True, timeout=60, cwd=tmp_path)
+
+
+def test_invalid_yaml_is_named_by_file_line_and_column(rig_file, tmp_path):
+    bad = write(tmp_path / 'bad.yaml', 'tracker_head:\n  ros__parameters:\n    a: [1, 2\n')
+    where = f'{bad}, line 4, column 1: expected \',\' or \']\''
+    with pytest.raises(ValueError, match=re.escape(where)):
+        cfg.load_rig_config(bad)
+    with pytest.raises(ValueError, match=re.escape(where)):
+        cfg.apply_scenario(cfg.load_rig_config(rig_file), str(bad), rig_file)
+    result = rig_dry_run(tmp_path, '--config', str(bad))
+    assert result.returncode == 2
+    assert result.stderr.startswith(f'trackerpose rig: error: {where}')
+    assert len(result.stderr.splitlines()) == 1 and '<unicode string>' not in result.stderr
+    check = subprocess.run([sys.executable, '-m', 'trackerpose_ros.cli', 'config', 'check',
+                            str(bad)], capture_output=True, text=True, timeout=60)
+    assert check.returncode == 1 and check.stdout.startswith(where), check.stdout
+
+
+def test_a_rig_config_without_node_sections_is_refused_naming_the_file(tmp_path):
+    shared_only = write(tmp_path / 'shared.yaml', '/**:\n  ros__parameters: {seed: 1}\n')
+    with pytest.raises(ValueError, match=re.escape(f'{shared_only}: the rig config has no node '
+                                                   'sections')):
+        cfg.load_rig_config(shared_only)
+    result = rig_dry_run(tmp_path, '--config', str(shared_only))
+    assert result.returncode == 2
+    assert f'{shared_only}: the rig config has no node sections' in result.stderr
+    assert 'params file' not in result.stdout
+
+
+def test_a_bad_parameter_is_located_in_the_input_that_set_it_last(tmp_path):
+    from trackerpose_ros.schema import check_config
+    good = write(tmp_path / 'rig.yaml', """\
+        /**:
+          ros__parameters: {seed: 1}
+        mirror_controller:
+          ros__parameters: {controller: pid}
+        environment_compensator:
+          ros__parameters: {index_model: edlen}
+        """)
+    bad = write(tmp_path / 'bad.yaml', good.read_text().replace('pid', 'pdi')
+                .replace('seed: 1', 'seed: 1, trigger_rate_hz: -5.0'))
+    write(tmp_path / 'scenarios' / 'pdi.yaml',
+          'mirror_controller: {ros__parameters: {controller: pdi}}\n')
+    scenario = write(tmp_path / 'scenarios' / 'group.yaml',
+                     'environment_compensator: {ros__parameters: {index_kind: group}}\n')
+
+    def located(path, scenario=None, sets=()):
+        config = cfg.load_rig_config(path)
+        if scenario:
+            config = cfg.apply_scenario(config, scenario, path)
+        with pytest.raises(cfg.ParameterError) as error:
+            check_config(cfg.apply_set(config, sets))
+        return cfg.locate(error.value, path, scenario, sets)
+
+    assert located(bad) == f'{bad}: /**.trigger_rate_hz [Hz] = -5.0 is outside the allowed range ' \
+        '[1, 20000]'
+    bad.write_text(good.read_text().replace('pid', 'pdi'))
+    pdi = "mirror_controller.controller = 'pdi' is not one of pid, lqr, fuzzy"
+    assert located(bad) == f'{bad}: {pdi}'
+    assert located(good, 'pdi') == f'{tmp_path / "scenarios" / "pdi.yaml"}: {pdi}'
+    assert located(good, 'pdi', ['mirror_controller.controller=pdi']) == \
+        f"--set 'mirror_controller.controller=pdi': {pdi}"
+    assert located(good, sets=['all.trigger_rate_hz=-5']).startswith(
+        "--set 'all.trigger_rate_hz=-5': /**.trigger_rate_hz [Hz] = -5.0")
+    # Two values fine alone but not together: the input that set one of them last.
+    assert located(good, 'group') == f'{scenario}: environment_compensator.index_kind = group ' \
+        "needs index_model = ciddor, got 'edlen'"

@@ -1,10 +1,14 @@
 """Every shipped config and scenario is valid, and the schema matches what the nodes declare."""
 
+import re
+import subprocess
+import sys
 from pathlib import Path
 
 import pytest
 import yaml
 
+from trackerpose_ros.config import ParameterError
 from trackerpose_ros.schema import check_config, node_parameters, render_defaults
 
 CONFIG = Path(__file__).resolve().parents[1] / 'config'
@@ -31,6 +35,26 @@ def test_unknown_and_bad_keys_are_named():
     with pytest.raises(ValueError, match='psd_adc_emulator.psd.samples_per_trigger'):
         check_config({'psd_adc_emulator': {'ros__parameters': {'psd': {
             'samples_per_trigger': 0}}}})
+
+
+def test_a_bad_shared_value_is_named_in_the_shared_section_it_was_written_in(tmp_path):
+    shared = {'/**': {'ros__parameters': {'trigger_rate_hz': -5.0}}}
+    message = '/**.trigger_rate_hz [Hz] = -5.0 is outside the allowed range [1, 20000]'
+    for node in ('trigger_clock', 'tracker_head'):
+        with pytest.raises(ParameterError, match=re.escape(message)) as error:
+            node_parameters({**shared, node: {'ros__parameters': {}}}, node)
+        assert (error.value.section, error.value.names) == ('/**', ('trigger_rate_hz',))
+    with pytest.raises(ParameterError, match=re.escape(message)):
+        check_config(shared)  # a scenario of the shared section alone
+    own = {**shared, 'trigger_clock': {'ros__parameters': {'trigger_rate_hz': 0.5}}}
+    with pytest.raises(ParameterError, match=re.escape('trigger_clock.trigger_rate_hz [Hz] = 0.5')):
+        node_parameters(own, 'trigger_clock')
+    result = subprocess.run([sys.executable, '-m', 'trackerpose_ros.cli', 'rig', '--set',
+                             'all.trigger_rate_hz=-5', '--dry-run', '--run-dir', str(tmp_path)],
+                            capture_output=True, text=True, timeout=60)
+    assert result.returncode == 2
+    assert result.stderr.strip().endswith(message)
+    assert 'trigger_clock.' not in result.stderr
 
 
 def test_node_values_override_shared_ones_as_rcl_does():

@@ -635,6 +635,22 @@ def test_cli_reports_configuration_errors_with_exit_code_2(tmp_path, domain):
     assert "node 'imu_publisher' is not in the rig config" in result.stderr
 
 
+def test_cli_names_the_file_or_set_item_that_gave_a_bad_value(tmp_path):
+    path = write_config(tmp_path / 'rig.yaml', {'mirror_controller': {'ros__parameters': {
+        'controller': 'pdi'}}})
+
+    def dry_run(*options):
+        return subprocess.run([sys.executable, '-m', 'trackerpose_ros.cli', 'rig', '--run-dir',
+                               str(tmp_path / 'run'), '--dry-run', *options],
+                              capture_output=True, text=True, timeout=60)
+    from_file = dry_run('--config', str(path))
+    assert from_file.returncode == 2
+    assert f'{path}: mirror_controller.controller = ' in from_file.stderr
+    from_set = dry_run('--set', 'mirror_controller.controller=pdi')
+    assert from_set.returncode == 2
+    assert "--set 'mirror_controller.controller=pdi': mirror_controller" in from_set.stderr
+
+
 def test_cli_dry_run_prints_the_commands_and_the_network_settings(tmp_path):
     path = write_config(tmp_path / 'rig.yaml', {'fpga_centroid': {'ros__parameters': {}}})
     result = subprocess.run([sys.executable, '-m', 'trackerpose_ros.cli', 'rig', '--config',

@@ -1,11 +1,13 @@
 """``trackerpose rig --compose``: which nodes share a process, and the commands that start them
 (planning only; the bench's smoke run and the rig tests start composed rigs)."""
 
+import subprocess
 import sys
 
 import pytest
 
 from trackerpose_ros import config as cfg
+from trackerpose_ros.graph import NODE_NAMES
 from trackerpose_ros.orchestrator import (
     COMPOSE_MODULE,
     compose_groups,
@@ -58,3 +60,11 @@ def test_the_command_line_option_gives_groups():
     assert compose_option(None) is None
     assert compose_option(['']) == []
     assert compose_option(['a,b', 'c']) == [['a', 'b'], ['c']]
+
+
+def test_compose_refuses_a_name_that_is_not_a_node_in_one_line():
+    result = subprocess.run([sys.executable, '-m', COMPOSE_MODULE, 'tracker_head', 'bogus'],
+                            capture_output=True, text=True, timeout=60)
+    assert result.returncode == 2
+    assert result.stderr == (f'compose: bogus is not a node of the rig '
+                             f'(nodes: {", ".join(NODE_NAMES)})\n')

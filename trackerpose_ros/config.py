@@ -51,6 +51,16 @@ ORCHESTRATOR_KEYS = ('command', 'restart', 'restart_limit', 'restart_backoff_s',
 PACKAGE = 'trackerpose_ros'
 
 
+class ParameterError(ValueError):
+    """A bad value or unknown name of a parameter, set in ``section`` under one of ``names``
+    (dotted); :func:`locate` tells which input set it."""
+
+    def __init__(self, message: str, section: str, names: Iterable[str]) -> None:
+        super().__init__(message)
+        self.section = section
+        self.names = tuple(names)
+
+
 class _Loader(yaml.SafeLoader):
     """SafeLoader that also reads ``1e-3`` and ``5E+2`` as floats (YAML 1.2, like rcl)."""
 
@@ -68,13 +78,17 @@ def parse_yaml(text: str) -> Any:
 
 def read_yaml_file(path: Path, what: str, unreadable: type[Exception] = ValueError) -> Any:
     """The YAML document in ``path``; ``unreadable`` (the file cannot be read) or ``ValueError``
-    (invalid YAML) naming ``what`` and the path."""
+    (invalid YAML: ``PATH, line N, column M: problem``) naming ``what`` and the path."""
     try:
         text = path.read_text()
     except OSError as exc:
         raise unreadable(f'cannot read {what} {path}: {exc.strerror}') from None
     try:
         return parse_yaml(text)
+    except yaml.MarkedYAMLError as exc:
+        mark = exc.problem_mark
+        raise ValueError(f'{path}, line {mark.line + 1}, column {mark.column + 1}: '
+                         f'{exc.problem}') from None
     except yaml.YAMLError as exc:
         raise ValueError(f'{path}: invalid YAML: {exc}') from None
 
@@ -159,10 +173,15 @@ def _normalise(data: Any, source: str) -> dict[str, dict[str, Any]]:
 
 
 def load_rig_config(path: str | Path) -> dict[str, dict[str, Any]]:
-    """Read a rig config (ROS 2 params-file format) into the in-memory form."""
+    """Read a rig config (ROS 2 params-file format) into the in-memory form; ``ValueError``
+    naming the file if it has no node section."""
     path = Path(path)
     data = read_yaml_file(path, 'rig config', unreadable=FileNotFoundError)
-    return deep_merge({}, _normalise(data, str(path)))
+    config = deep_merge({}, _normalise(data, str(path)))
+    if not node_names(config):
+        raise ValueError(f'{path}: the rig config has no node sections (a node is part of the '
+                         f'rig iff it has a section; {SHARED} alone starts nothing)')
+    return config
 
 
 def _is_int(value: Any) -> bool:
@@ -245,11 +264,7 @@ def apply_scenario(config: Mapping[str, Any], name: str,
                    config_path: str | Path | None = None) -> dict[str, dict[str, Any]]:
     """Merge scenario ``name`` (same format as ``rig.yaml``) over ``config``."""
     path = scenario_path(name, config_path)
-    try:
-        data = parse_yaml(path.read_text())
-    except yaml.YAMLError as exc:
-        raise ValueError(f'{path}: invalid YAML: {exc}') from None
-    return merge_config(config, data or {}, str(path))
+    return merge_config(config, read_yaml_file(path, 'scenario') or {}, str(path))
 
 
 def _set_value(item: str, text: str) -> Any:
@@ -265,16 +280,21 @@ def _set_value(item: str, text: str) -> Any:
     return value
 
 
-def parse_set_item(item: str, nodes: Iterable[str]) -> tuple[str, list[str], Any]:
-    """Split ``'node.param=value'`` into (section, parameter path, value)."""
+def _split_set_item(item: str) -> tuple[str, str, list[str], str]:
+    """``'node.param=value'`` as (node, section, parameter path, value text)."""
     lhs, sep, text = item.partition('=')
     node, dot, name = lhs.strip().partition('.')
     parts = name.split('.')
     if not sep or not dot or not node or not all(parts):
         raise ValueError(f'--set {item!r}: expected NODE.PARAM=VALUE '
                          f'(NODE a node of the rig or "{ALL}", PARAM possibly dotted)')
+    return node, SHARED if node == ALL else node, parts, text
+
+
+def parse_set_item(item: str, nodes: Iterable[str]) -> tuple[str, list[str], Any]:
+    """Split ``'node.param=value'`` into (section, parameter path, value)."""
+    node, section, parts, text = _split_set_item(item)
     known = list(nodes)
-    section = SHARED if node == ALL else node
     if section not in known:
         names = ', '.join(n for n in known if n != SHARED)
         raise ValueError(f'--set {item!r}: node {node!r} is not in the rig config; '
@@ -302,6 +322,34 @@ def get_param(config: Mapping[str, Any], section: str, name: str) -> Any:
             raise KeyError(name)
         value = value[part]
     return value
+
+
+def _sets(config: Mapping[str, Any], section: str, name: str) -> bool:
+    """Whether ``config`` gives dotted parameter ``name`` of ``section`` a value."""
+    try:
+        return get_param(config, section, name) is not None
+    except (KeyError, TypeError):  # no such section or parameter, or a section set to null
+        return False
+
+
+def locate(error: ParameterError, config_path: str | Path | None = None,
+           scenario: str | None = None, sets: Iterable[str] = ()) -> str:
+    """``error`` prefixed with the input of the rig config that set its parameter last: a
+    ``--set`` item, the scenario file or the config file (as ``trackerpose rig`` merges them).
+
+    The message alone if none of them did (a value the orchestrator wrote itself).
+    """
+    for item in reversed(list(sets)):
+        _, section, parts, _ = _split_set_item(item)
+        if section == error.section and '.'.join(parts) in error.names:
+            return f'--set {item!r}: {error}'
+    path = Path(config_path or default_config_path())
+    files = [path, scenario_path(scenario, path)] if scenario else [path]
+    for file in reversed(files):
+        layer = _normalise(read_yaml_file(file, 'rig config'), str(file))
+        if any(_sets(layer, error.section, name) for name in error.names):
+            return f'{file}: {error}'
+    return str(error)
 
 
 def node_names(config: Mapping[str, Any]) -> list[str]:

@@ -5,8 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-import yaml
-
+from trackerpose_ros.config import read_yaml_file
 from trackerpose_ros.schema import check_config, render_defaults
 
 
@@ -26,9 +25,14 @@ def run(args: argparse.Namespace) -> int:
     failed = 0
     for path in args.files:
         try:
-            config = yaml.safe_load(path.read_text()) or {}
+            config = read_yaml_file(path, 'config') or {}
+        except ValueError as exc:  # names the file (and the line of a YAML error) itself
+            print(exc)
+            failed += 1
+            continue
+        try:
             check_config(config)
-        except (OSError, yaml.YAMLError, ValueError) as exc:
+        except ValueError as exc:
             print(f'{path}: {exc}')
             failed += 1
         else:

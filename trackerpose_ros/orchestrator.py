@@ -1129,7 +1129,8 @@ def run(args: argparse.Namespace) -> int:
     2 on a configuration error, 128 + signal number when stopped by SIGINT/SIGTERM."""
     try:
         seed = [] if args.seed is None else [f'all.seed={args.seed}']
-        config = build_config(args.config, args.scenario, [*args.sets, *seed])
+        sets = [*args.sets, *seed]
+        config = build_config(args.config, args.scenario, sets)
         _network_environment(args)
         run_dir = args.run_dir or Path(tempfile.mkdtemp(prefix='trackerpose_rig_'))
         plan = plan_rig(config, run_dir, nodes=args.nodes, exclude=args.exclude,
@@ -1137,6 +1138,10 @@ def run(args: argparse.Namespace) -> int:
                         duration_s=args.duration, record_dir=args.record,
                         extra_trigger_subscribers=int(args.summary),
                         compose=compose_option(args.compose), pace=args.pace)
+    except cfg.ParameterError as exc:
+        print(f'trackerpose rig: error: {cfg.locate(exc, args.config, args.scenario, sets)}',
+              file=sys.stderr)
+        return 2
     except (ValueError, FileNotFoundError) as exc:
         print(f'trackerpose rig: error: {exc}', file=sys.stderr)
         return 2

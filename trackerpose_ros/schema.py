@@ -8,11 +8,12 @@ known) and ``trackerpose config defaults`` (render every parameter with its unit
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Mapping
+from collections.abc import Collection, Mapping
 from typing import Any
 
 import yaml
 
+from trackerpose_ros.config import ParameterError
 from trackerpose_ros.core.centroid import CentroidParams
 from trackerpose_ros.core.clock import RigTiming, TriggerClockParams
 from trackerpose_ros.core.compensation import CompensatorParams
@@ -100,35 +101,57 @@ def _split(values: Mapping[str, Any], groups: tuple[Group, ...],
     return assigned, unclaimed
 
 
+def _build(cls: type, prefix: str, values: Mapping[str, Any], node: str,
+           own: Collection[str]) -> Any:
+    """``cls`` from ``values`` (by field name); a bad value raises :class:`ParameterError`
+    naming the section it comes from: ``node`` for the ``own`` fields, ``/**`` for the others."""
+    try:
+        return from_mapping(cls, values)
+    except ValueError as exc:
+        combined = exc
+    for field, value in values.items():
+        try:
+            from_mapping(cls, {field: value})
+        except ValueError as exc:
+            section = node if field in own else SHARED
+            raise ParameterError(f'{section}.{prefix}{exc}', section, [prefix + field]) from None
+    # No value is bad alone but their combination is: the node's, if it set any of them.
+    section, fields = (node, own) if own else (SHARED, values)
+    raise ParameterError(f'{section}.{prefix}{combined}', section, [prefix + f for f in fields])
+
+
 def node_parameters(config: Mapping[str, Any], node: str) -> dict[type, Any]:
     """The validated parameter objects of ``node`` from a rig config (shared + own section).
 
     Node values override shared ones, as rcl does with a ``/**`` section. Unknown keys in the
-    node's own section raise ``ValueError`` naming them.
+    node's own section and bad values raise :class:`~trackerpose_ros.config.ParameterError`
+    naming them and the section they are in (the node's, or ``/**`` for a shared value).
     """
     shared = flatten(config.get(SHARED, {}).get('ros__parameters', {}))
     own = flatten(config.get(node, {}).get('ros__parameters', {}))
     groups = SHARED_GROUPS + NODE_GROUPS[node]
     assigned, _ = _split({**shared, **own}, groups, node)
-    _, unknown_own = _split(own, groups, node)
+    own_assigned, unknown_own = _split(own, groups, node)
     unknown_own -= ROS_PARAMETERS
     if unknown_own:
-        raise ValueError(f'unknown parameter(s) of {node}: {", ".join(sorted(unknown_own))}')
-    out: dict[type, Any] = {}
-    for (prefix, cls), values in assigned.items():
-        context = f'{node}.{prefix}'.rstrip('.')
-        out[cls] = from_mapping(cls, values, context)
-    return out
+        raise ParameterError(f'unknown parameter(s) of {node}: {", ".join(sorted(unknown_own))}',
+                             node, unknown_own)
+    return {cls: _build(cls, prefix, values, node, own_assigned[prefix, cls])
+            for (prefix, cls), values in assigned.items()}
 
 
 def check_config(config: Mapping[str, Any]) -> None:
-    """Raise ``ValueError`` for an unknown node, key or invalid value anywhere in ``config``."""
+    """Raise :class:`~trackerpose_ros.config.ParameterError` for an unknown key or invalid value
+    anywhere in ``config`` (the shared section also on its own, as in a scenario)."""
     shared = flatten(config.get(SHARED, {}).get('ros__parameters', {}))
     all_groups = SHARED_GROUPS + tuple(g for gs in NODE_GROUPS.values() for g in gs)
-    _, unknown = _split(shared, all_groups, SHARED)
+    assigned, unknown = _split(shared, all_groups, SHARED)
     unknown -= ROS_PARAMETERS
     if unknown:
-        raise ValueError(f'unknown shared parameter(s): {", ".join(sorted(unknown))}')
+        raise ParameterError(f'unknown shared parameter(s): {", ".join(sorted(unknown))}',
+                             SHARED, unknown)
+    for (prefix, cls), values in assigned.items():
+        _build(cls, prefix, values, SHARED, ())
     for node in config:
         if node == SHARED:
             continue

@@ -62,7 +62,9 @@ class RecordOptions:
         check_regex('regex', self.regex)
         check_regex('exclude_regex', self.exclude_regex)
         if not (self.all_topics or self.topics or self.regex):
-            raise ValueError('nothing to record: set topics, all_topics or regex')
+            raise ValueError('nothing to record: give topics (TOPIC ... / --topics, node: '
+                             '-p topics:=[...]), all topics (-a, node: -p all_topics:=true) '
+                             'or a regex (-e REGEX, node: -p regex:=...)')
         if self.compression != 'none' and self.storage != 'mcap':
             raise ValueError(f'compression = {self.compression!r} needs storage = mcap '
                              '(chunk compression); sqlite3 bags are written uncompressed')

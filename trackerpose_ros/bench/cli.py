@@ -9,10 +9,12 @@ import sys
 import tempfile
 from pathlib import Path
 
+from trackerpose_ros import config as cfg
 from trackerpose_ros.bench import report as rep
 from trackerpose_ros.bench.soak import soak_settings
 from trackerpose_ros.bench.suite import FULL, LAYOUTS, OPTIONAL_PARTS, PARTS, QUICK, run_bench
 from trackerpose_ros.orchestrator import build_config, replacement_option, use_dds_profile
+from trackerpose_ros.schema import check_config
 
 
 def _names(text: str) -> tuple[str, ...]:
@@ -88,10 +90,15 @@ def run(args: argparse.Namespace) -> int:
             settings = dataclasses.replace(settings, realtime_duration_s=args.duration)
         soak = soak_settings(args.soak_duration) if args.soak else None
         config = build_config(args.config, args.scenario, args.sets)
+        check_config(config)  # before any part runs (the rig runs check it again)
         unknown = [name for name, _ in args.replace if name not in config or name == '/**']
         if unknown:
             raise ValueError(f'--replace {unknown[0]}: not a node of the rig config (nodes: '
                              f'{", ".join(n for n in config if n != "/**")})')
+    except cfg.ParameterError as exc:
+        print(f'trackerpose bench: error: {cfg.locate(exc, args.config, args.scenario, args.sets)}',
+              file=sys.stderr)
+        return 2
     except (ValueError, FileNotFoundError) as exc:
         print(f'trackerpose bench: error: {exc}', file=sys.stderr)
         return 2

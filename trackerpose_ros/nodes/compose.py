@@ -10,18 +10,17 @@ from __future__ import annotations
 import importlib
 import sys
 
-from trackerpose_ros.graph import node_spec
+from trackerpose_ros.graph import NODE_NAMES
 from trackerpose_ros.nodes.runner import run_nodes
 
 
 def factories(names: list[str]) -> list:
-    """The node factories of the named executables."""
-    out = []
+    """The node factories of the named executables; ``ValueError`` naming one that is not."""
     for name in names:
-        node_spec(name)
-        module = importlib.import_module(f'trackerpose_ros.nodes.{name}')
-        out.append((name, module.main.factory))
-    return out
+        if name not in NODE_NAMES:
+            raise ValueError(f'{name} is not a node of the rig (nodes: {", ".join(NODE_NAMES)})')
+    return [(name, importlib.import_module(f'trackerpose_ros.nodes.{name}').main.factory)
+            for name in names]
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -32,8 +31,9 @@ def main(argv: list[str] | None = None) -> None:
         sys.exit('usage: python -m trackerpose_ros.nodes.compose NAME [NAME ...] [--ros-args ...]')
     try:
         chosen = factories(names)
-    except KeyError as exc:
-        sys.exit(str(exc))
+    except ValueError as exc:
+        print(f'compose: {exc}', file=sys.stderr)
+        sys.exit(2)
     sys.exit(run_nodes(chosen, [sys.argv[0], *ros_args]))
 
 
