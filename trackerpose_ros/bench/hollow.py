@@ -125,7 +125,9 @@ class HollowNode(Node):
     """
 
     def __init__(self, name: str, every: Mapping[str, int]) -> None:
-        super().__init__(name)
+        # The rig's params file gives it the real node's parameters: a stand-in takes them
+        # (declared as given, so none counts as unknown) and uses none.
+        super().__init__(name, automatically_declare_parameters_from_overrides=True)
         spec = HOLLOW_NODES[name]
         self._on_trigger = [self._stream(t, every.get(t.name, 1)) for t in spec.on_trigger]
         for topic in spec.inputs:
