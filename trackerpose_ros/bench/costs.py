@@ -54,13 +54,15 @@ class OfflineResult:
 
 # Run in a fresh interpreter: import one module, print what it cost.
 _IMPORT_PROBE = """
-import importlib, json, resource, sys, time
+import importlib, json, sys, time
 start = time.perf_counter()
 importlib.import_module(sys.argv[1])
 import_s = time.perf_counter() - start
 scipy = sorted({m.split('.')[1] for m in sys.modules
                 if m.startswith('scipy.') and not m.split('.')[1].startswith(('_', 'version'))})
-rss_kib = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+# VmHWM: the peak RSS of this process's own memory (ru_maxrss keeps the parent's across exec).
+status = open('/proc/self/status').read().split('VmHWM:')[1]
+rss_kib = int(status.split()[0])
 print(json.dumps({'import_s': import_s, 'rss_kib': rss_kib, 'scipy': scipy}))
 """
 
