@@ -32,7 +32,8 @@ def test_fusion_is_registered_and_writes_its_figure_and_numbers(record):
     saved = json.loads((out / 'fusion.json').read_text())
     assert saved['numbers']['acceptance'] == rec['numbers']['acceptance']
     items = {c['item'] for c in rec['comparisons']}
-    assert {'Fig. 1', 'Fig. 2', 'Fig. 3', 'Fig. 4', 'Fig. 5', 'Fig. 7', 'issue 4'} <= items
+    assert {'Fig. 1', 'Fig. 2', 'Fig. 3', 'Fig. 4', 'Fig. 5', 'Fig. 7',
+            'not in the paper (fusion targets)'} <= items
 
 
 def test_raw_tracker_errors_match_the_noise_model(record):

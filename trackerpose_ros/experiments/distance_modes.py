@@ -135,8 +135,8 @@ def _figure(out_dir: Path, results: dict[str, dict[str, Any]], quick: bool) -> N
     fig.savefig(out_dir / 'distance_modes.png', dpi=110)
 
 
-@experiment('distance_modes', 'Issue 12: recovery of the IFM, ADM and IFM-set-by-ADM distance '
-            'modes after the beam is blocked for 0.5 s')
+@experiment('distance_modes', 'Beyond the paper: recovery of the IFM, ADM and IFM-set-by-ADM '
+            'distance modes after the beam is blocked for 0.5 s')
 def run(out_dir: Path, seed: int, quick: bool) -> ExperimentResult:
     results = {}
     for mode in DISTANCE_MODES:

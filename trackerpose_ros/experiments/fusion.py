@@ -425,11 +425,12 @@ def comparisons(n: dict[str, Any]) -> list[PaperComparison]:
                         _verdict(cases['default']['rmse_um'] < n['tracker_points']['rmse_um'],
                                  'fused beats every single sensor (at µm, not m, scale)',
                                  'fused is not better than the tracker')),
-        PaperComparison('issue 4', 'default: fused RMSE, velocity', '≤ 30 µm, ≥ 3× better',
+        PaperComparison('not in the paper (fusion targets)', 'default: fused RMSE, velocity',
+                        '≤ 30 µm, ≥ 3× better',
                         f'{cases["default"]["rmse_um"]:.1f} µm, {n["velocity_improvement"]:.0f}×',
                         _verdict(n['acceptance']['default_rmse_le_30um']
                                  and n['acceptance']['velocity_3x_better'], 'met', 'not met')),
-        PaperComparison('issue 4', 'occlusion: max error, recovery',
+        PaperComparison('not in the paper (fusion targets)', 'occlusion: max error, recovery',
                         '≤ 1 mm, locked accuracy ≤ 100 ms after relock',
                         f'{occ["max_during_um"]:.0f} µm during, back below the locked maximum '
                         f'({occ["max_locked_before_um"]:.0f} µm) {recovered_ms:.0f} ms after '

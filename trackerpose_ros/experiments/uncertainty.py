@@ -192,8 +192,9 @@ def _figure(out_dir: Path, results: dict[str, list[dict[str, Any]]],
     fig.savefig(out_dir / 'uncertainty.png', dpi=110)
 
 
-@experiment('uncertainty', 'Issue 12: the per-point covariance of /tracker/point_cov against '
-            'the spread of seeded Monte-Carlo draws of the head, weather station and compensator')
+@experiment('uncertainty', 'Beyond the paper: the per-point covariance of /tracker/point_cov '
+            'against the spread of seeded Monte-Carlo draws of the head, weather station and '
+            'compensator')
 def run(out_dir: Path, seed: int, quick: bool) -> ExperimentResult:
     draws = DRAWS[quick]
     results: dict[str, list[dict[str, Any]]] = {}
@@ -220,13 +221,13 @@ def run(out_dir: Path, seed: int, quick: bool) -> ExperimentResult:
                'index_sensitivity_ppm_per_k_hpa_percent_rh': sensitivity}
     comparisons = [
         PaperComparison(
-            'issue 12 (not in the paper)', 'MC / propagated std, every axis, point and case',
-            f'within {ACCEPTANCE[0]}–{ACCEPTANCE[1]}; tracker noise of DESIGN.md (API T3: '
+            'not in the paper (uncertainty)', 'MC / propagated std, every axis, point and case',
+            f'within {ACCEPTANCE[0]}–{ACCEPTANCE[1]}; tracker noise of docs/DESIGN.md (API T3: '
             'σ_range 1.2 µm, σ_az 0.49″, σ_el 0.69″)', f'{low:.3f}–{high:.3f} over '
             f'{ratios.size} axes (x, y, z and beam), {draws} draws each',
             'agrees' if accepted else 'differs: the propagation misses a noise term'),
         PaperComparison(
-            'issue 12 (not in the paper)', 'air-index sensitivity to T, p, RH (Ciddor, numeric)',
+            'not in the paper (uncertainty)', 'air-index sensitivity to T, p, RH (Ciddor, numeric)',
             'Edlén closed form −0.93 ppm/K, +0.27 ppm/hPa, −0.0085 ppm/%RH',
             ', '.join(f'{v:+.4g}' for v in sensitivity) + ' ppm per K, hPa, %RH',
             'agrees' if sensitivity_agrees else 'differs: beyond 5 %')]

@@ -221,13 +221,13 @@ def _figure(out_dir: Path, result: dict[str, Any]) -> None:
     fig.savefig(out_dir / 'warmup.png', dpi=110)
 
 
-@experiment('warmup', 'Issue 12: warm-up drift of the head over 2 h and a drift check on four '
-            'fixed reference SMRs')
+@experiment('warmup', 'Beyond the paper: warm-up drift of the head over 2 h and a drift check '
+            'on four fixed reference SMRs')
 def run(out_dir: Path, seed: int, quick: bool) -> ExperimentResult:
     result = run_session(seed, quick)
     _figure(out_dir, result)
     n = summarise(result)
-    item = 'Issue 12 (warm-up)'
+    item = 'not in the paper (warm-up)'
     comparisons = [
         PaperComparison(item, 'reference drift during a 2 h warm-up', '—',
                         f'max {n["uncorrected_max_um"]:.0f} µm, RMS '
