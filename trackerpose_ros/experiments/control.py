@@ -148,7 +148,8 @@ def run_controller(name: str, seed: int, quick: bool) -> dict[str, Any]:
     locked = np.all(np.isfinite(spot), axis=1)
     back = tau >= occ_end - 1e-9
     first = np.nonzero(back & locked)[0]
-    relock_s = float(tau[first[0]] - occ_end) if first.size else math.nan
+    # Rounded to 1 ns: the difference of two equal instants reads 0, not 1e-16.
+    relock_s = round(float(tau[first[0]] - occ_end), 9) if first.size else math.nan
     inside = np.hypot(spot[:, 0], spot[:, 1]) <= LINEAR_RANGE_M
     bad = np.nonzero(back & ~inside)[0]
     linear_s = float(tau[bad[-1] + 1] - occ_end) if bad.size and bad[-1] + 1 < tau.size \
@@ -176,19 +177,35 @@ def _figure(results: dict[str, dict[str, Any]], margins: dict[str, list[float]],
     colours = {'pid': 'C0', 'lqr': 'C1', 'fuzzy': 'C2'}
     for name, r in results.items():
         t, radial = r['tracking_trace']
-        axes[0, 0].plot(t, radial * 1e3, colours[name], lw=0.7, label=name)
+        axes[0, 0].plot(t, radial * 1e6, colours[name], lw=0.7,
+                        label=f'{name} (RMS {r["tracking"]["rms_m"] * 1e6:.1f} µm)')
         t, x = r['step_trace']
         axes[0, 1].plot(t * 1e3, x * 1e3, colours[name], label=name)
         t, radial = r['occlusion_trace']
-        axes[0, 2].plot(t, radial * 1e3, colours[name], lw=0.8, label=name)
-    axes[0, 0].axhline(LINEAR_RANGE_M * 1e3, color='k', ls=':', label='linear range')
-    axes[0, 0].set(title='Fig. 13: tracking, default trajectory', xlabel='τ [s]',
-                   ylabel='|spot| [mm]')
+        axes[0, 2].plot(t, radial * 1e6, colours[name], lw=0.8, label=name)
+    # The errors span decades (sub-µm to tens of µm, hundreds of µm right after the relock):
+    # log axes scaled to the data; the ±0.9 mm linear range is far above the tracking errors,
+    # so it is stated in the title there and drawn only in the occlusion panel.
+    axes[0, 0].set_yscale('log')
+    axes[0, 0].set(title=f'Fig. 13: tracking, default trajectory\n(linear range '
+                         f'{LINEAR_RANGE_M * 1e3:.1f} mm, off scale)',
+                   xlabel='τ [s]', ylabel='|spot| [µm]')
     axes[0, 1].axhspan(-0.02 * STEP_M * 1e3, 0.02 * STEP_M * 1e3, color='0.85', label='±2 %')
     axes[0, 1].set(title='Figs. 14–16: 0.5 mm spot step', xlabel='τ [ms]', ylabel='spot x [mm]')
     axes[0, 2].axvspan(*occlusion, color='0.85', label='beam blocked')
-    axes[0, 2].set(title='occlusion and reacquisition', xlabel='τ [s]', ylabel='|spot| [mm]',
-                   xlim=(occlusion[0] - 0.1, occlusion[1] + 0.3), ylim=(0, 2.0))
+    relocks: dict[float, list[str]] = {}
+    for name, r in results.items():
+        if math.isfinite(r['occlusion']['relock_s']):
+            relocks.setdefault(r['occlusion']['relock_s'], []).append(name)
+    for relock_s, names in relocks.items():
+        axes[0, 2].axvline(occlusion[1] + relock_s, color=colours[names[0]] if len(names) == 1
+                           else 'k', ls='--', lw=0.8,
+                           label=f'relock +{relock_s * 1e3:.0f} ms ({", ".join(names)})')
+    axes[0, 2].axhline(LINEAR_RANGE_M * 1e6, color='k', ls=':', label='linear range')
+    axes[0, 2].set_yscale('log')
+    axes[0, 2].set(title='occlusion and reacquisition', xlabel='τ [s]', ylabel='|spot| [µm]',
+                   xlim=(occlusion[0] - 0.1, occlusion[1] + 0.3))
+    axes[0, 2].set_ylim(top=LINEAR_RANGE_M * 1e6 * 30.0)   # room for the legend above the data
     x = np.arange(len(VIBRATION_HZ))
     for i, (name, r) in enumerate(results.items()):
         values = [r['vibration'][f'{f:g}_hz']['rejection_db'] for f in VIBRATION_HZ]
@@ -200,16 +217,18 @@ def _figure(results: dict[str, dict[str, Any]], margins: dict[str, list[float]],
                        color=colours[name], label=name)
     axes[1, 1].set(title='phase margin vs extra command delay',
                    xticks=range(len(EXTRA_DELAYS)),
-                   xticklabels=[f'+{n} ms' for n in EXTRA_DELAYS], ylabel='[deg]')
-    rows = [[name, f'{r["tracking"]["rms_m"] * 1e3:.3f}', f'{r["tracking"]["max_m"] * 1e3:.3f}',
+                   xticklabels=[f'+{n} ms' for n in EXTRA_DELAYS],
+                   ylabel='phase margin [deg]')
+    rows = [[name, f'{r["tracking"]["rms_m"] * 1e6:.1f}', f'{r["tracking"]["max_m"] * 1e6:.1f}',
              f'{r["step"]["overshoot_percent"]:.1f}', f'{r["step"]["settling_time_s"] * 1e3:.0f}',
              f'{r["occlusion"]["relock_s"] * 1e3:.0f}'] for name, r in results.items()]
     axes[1, 2].axis('off')
-    table = axes[1, 2].table(rows, colLabels=['', 'RMS mm', 'max mm', 'OS %', 'Ts ms',
+    table = axes[1, 2].table(rows, colLabels=['', 'RMS µm', 'max µm', 'OS %', 'Ts ms',
                                               'relock ms'], loc='center')
     table.scale(1, 1.6)
     for ax in axes.flat[:5]:
         ax.legend(fontsize=7)
+    axes[0, 2].legend(fontsize=7, loc='upper right', ncol=2)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
 
