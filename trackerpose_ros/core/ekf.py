@@ -243,6 +243,9 @@ class SmrEstimate:
     angular_velocity_radps: np.ndarray
     pose_covariance: np.ndarray
     twist_covariance: np.ndarray
+    # Not the filter's estimate: an instant answered before the filter could (the latest input
+    # held, zero velocity; fusion_stage's placeholders). The message is the same either way.
+    placeholder: bool = False
 
 
 def strapdown(x: np.ndarray, u: np.ndarray | None, dt_s: float,

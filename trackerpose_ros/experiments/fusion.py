@@ -80,6 +80,7 @@ class Fused:
     position_m: np.ndarray
     velocity_mps: np.ndarray
     sigma_m: np.ndarray         # sqrt of the position covariance's trace
+    placeholder: np.ndarray     # True where the instant got a placeholder, not an estimate
     front: FusionFrontEnd
     wall_s: float
 
@@ -147,7 +148,7 @@ def fuse(stream: Stream, ekf: EkfParams | None = None, output_delay_s: float | N
                  np.array([e.position_m for e in estimates]),
                  np.array([e.velocity_mps for e in estimates]),
                  np.array([np.sqrt(np.trace(e.pose_covariance[:3, :3])) for e in estimates]),
-                 front, wall_s)
+                 np.array([e.placeholder for e in estimates], dtype=bool), front, wall_s)
 
 
 def truth(params: RigParams, n: int) -> tuple[np.ndarray, np.ndarray]:
@@ -228,7 +229,9 @@ def single_sensors(stream: Stream, ev: Evaluation, settle_k: int) -> dict[str, A
     imu_only = fuse(stream, keep=lambda topic, k: topic == '/imu/data' or (
         topic == '/tracker/point' and k < settle_k))
     imu_e = ev.error(imu_only)
-    after = imu_only.k >= settle_k
+    # Dead reckoning only: without encoders the filter starts late, and the placeholders before
+    # (the last tracker point held, zero velocity) are not the IMU's.
+    after = (imu_only.k >= settle_k) & ~imu_only.placeholder
     return {'tracker_k': stream.points_k, 'tracker_e': tracker_e,
             'diff_k': stream.points_k[1:][consecutive],
             'diff_v': differentiated[consecutive], 'diff_e': np.linalg.norm(
@@ -339,7 +342,8 @@ def summarise(summaries: dict, singles: dict, occlusion: dict, running: np.ndarr
                                         'max_um': float(singles['fk_e'][fk].max()) * 1e6},
         'imu_dead_reckoning': {
             'from_s': settle_k / rate,
-            'error_after_0.1s_um': float(imu_e[imu_k == settle_k + round(0.1 * rate)][0]) * 1e6,
+            'error_after_0.1s_um': float(
+                imu_e[np.searchsorted(imu_k, settle_k + round(0.1 * rate))]) * 1e6,
             'error_at_end_mm': float(imu_e[-1]) * 1e3,
             'duration_s': float(imu_k[-1] - settle_k) / rate},
         'velocity_improvement': diff_mmps / default['velocity_rmse_mmps'],

@@ -351,7 +351,7 @@ class FusionFrontEnd:
         self.published_ns = stamp_ns
         return SmrEstimate(stamp_ns=stamp_ns, position_m=position, velocity_mps=np.zeros(3),
                            orientation_xyzw=orientation, angular_velocity_radps=np.zeros(3),
-                           pose_covariance=pose_cov, twist_covariance=twist_cov)
+                           pose_covariance=pose_cov, twist_covariance=twist_cov, placeholder=True)
 
 
 class _PointTap:
