@@ -18,6 +18,7 @@ from rosbags.typesys import Stores, get_typestore
 from trackerpose_ros.bag.msgtypes import describe
 from trackerpose_ros.bag.writer import BagWriter
 from trackerpose_ros.cli import main as trackerpose
+from trackerpose_ros.report import figures
 from trackerpose_ros.report.cli import default_out_dir, write_report
 from trackerpose_ros.report.extract import cdr_stamp_ns, read_run
 from trackerpose_ros.report.series import Series, compare, error_stats, match_stamps, rate_hz
@@ -271,3 +272,92 @@ def test_the_default_output_folder_is_next_to_the_bag(tmp_path, full_bag):
     lone = tmp_path / 'run.mcap'
     lone.write_bytes(b'')
     assert default_out_dir(lone) == tmp_path / 'run_report'
+
+
+# ---------------------------------------------------------------------------------------------
+# Stamps from several clocks, figures, effort units
+
+WALL_NS = 1_797_188_704_333_698_000
+
+
+def _diagnostics(stamp_ns: int) -> object:
+    sec, nanosec = divmod(stamp_ns, 1_000_000_000)
+    header = T['std_msgs/msg/Header'](stamp=T['builtin_interfaces/msg/Time'](sec=sec,
+                                                                            nanosec=nanosec),
+                                      frame_id='')
+    return T['diagnostic_msgs/msg/DiagnosticArray'](header=header, status=[])
+
+
+@pytest.mark.parametrize('stamps_ns', [
+    # as recorded: 0 before the clock starts, rig time, trigger_clock's wall time, in order
+    [0, T0_NS, T0_NS + STEP_NS, WALL_NS],
+    # out of order: rig time after wall time
+    [T0_NS, WALL_NS, T0_NS + 2 * STEP_NS],
+    # in order, no zero: rig time then wall time, spanning 1.8e9 s over a few ms of receive time
+    [T0_NS, T0_NS + STEP_NS, WALL_NS],
+    # 0 among rig-time stamps only
+    [0, T0_NS + STEP_NS, T0_NS + 2 * STEP_NS]], ids=['zero-rig-wall', 'unordered', 'rig-wall',
+                                                    'zero-rig'])
+def test_a_topic_stamped_from_several_clocks_has_no_stamps_or_rate_in_the_table(tmp_path,
+                                                                               stamps_ns):
+    bag = tmp_path / 'mixed'
+    full = _full_messages()
+    _write(bag, {'/rig/truth/odom': full['/rig/truth/odom'],
+                 '/diagnostics': ('diagnostic_msgs/msg/DiagnosticArray',
+                                  [(k, _diagnostics(t)) for k, t in enumerate(stamps_ns)])})
+    topics = {t.name: t for t in read_run(bag).topics}
+    assert topics['/diagnostics'].mixed_clocks
+    assert not topics['/rig/truth/odom'].mixed_clocks
+    summary = write_report(bag, tmp_path / 'out')
+    assert ('| /diagnostics | diagnostic_msgs/msg/DiagnosticArray | '
+            f'{len(stamps_ns)} | - | - | - |') in summary
+    assert '| /rig/truth/odom | nav_msgs/msg/Odometry | 10 | 1000.0 | 1.000000 | 1.009000 |' \
+        in summary
+    assert 'stamps from several clocks' in summary
+
+
+def test_a_topic_on_one_clock_keeps_its_stamps_in_the_table(tmp_path):
+    bag = tmp_path / 'one'
+    _write(bag, {'/diagnostics': ('diagnostic_msgs/msg/DiagnosticArray',
+                                  [(k, _diagnostics(T0_NS + 10 * k * STEP_NS))
+                                   for k in range(3)])})
+    assert not read_run(bag).topics[0].mixed_clocks
+    assert '| /diagnostics | diagnostic_msgs/msg/DiagnosticArray | 3 | 100.0 | 1.000000 ' \
+        '| 1.020000 |' in write_report(bag, tmp_path / 'out')
+
+
+def test_the_error_series_and_histogram_have_independent_labelled_x_axes(full_bag):
+    run = read_run(full_bag)
+    fig = figures.errors(run, comparisons(run))
+    series, histogram = fig.axes
+    assert not series.get_shared_x_axes().joined(series, histogram)
+    assert series.get_xlabel() == 'rig time [s]'
+    assert histogram.get_xlabel() == '|estimate − truth| [µm]'
+    # the series spans the rig time of the matched samples, not the histogram's µm range
+    lo, hi = series.get_xlim()
+    assert lo <= 1.001 and hi >= 1.009 and hi - lo < 0.1
+    assert histogram.get_xlim()[1] >= 12.0
+
+
+def test_the_positions_figure_shows_truth_in_metres_and_per_axis_errors_in_micrometres(full_bag):
+    run = read_run(full_bag)
+    fig = figures.positions(run, comparisons(run))
+    truth_x, error_x, _, _, _, error_z = fig.axes
+    assert truth_x.get_ylabel() == 'truth x [m]'
+    assert error_x.get_ylabel() == 'error x [µm]'
+    np.testing.assert_allclose(truth_x.get_lines()[0].get_ydata(), 1.0 + 0.001 * np.arange(10))
+    measured, fused = error_x.get_lines()
+    assert (measured.get_label(), fused.get_label()) == ('measured − truth', 'fused − truth')
+    np.testing.assert_allclose(measured.get_ydata(), [3.0] * 8 + [0.0], atol=1e-6)
+    np.testing.assert_allclose(fused.get_ydata(), [-1.0] * 9, atol=1e-6)
+    np.testing.assert_allclose(error_z.get_lines()[0].get_ydata(), [0.0] * 8 + [12.0],
+                               atol=1e-6)
+
+
+def test_the_effort_levels_are_in_millivolts_and_milliamperes_with_three_digits(full_bag,
+                                                                               tmp_path):
+    summary = write_report(full_bag, tmp_path / 'out')
+    assert ('- motor voltage commands, azimuth: mean 3500 mV, min -1000 mV, max 8000 mV, '
+            'rms 4530 mV (10 samples)') in summary
+    assert ('- motor currents, elevation: mean 20.0 mA, min 20.0 mA, max 20.0 mA, '
+            'rms 20.0 mA (10 samples)') in summary

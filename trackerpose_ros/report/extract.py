@@ -19,12 +19,16 @@ from trackerpose_ros.bag.msgtypes import first_field_type, typestore
 from trackerpose_ros.bag.reading import Bag
 from trackerpose_ros.cdr import header_stamp_ns as cdr_stamp_ns
 from trackerpose_ros.core.spherical import spherical_to_cartesian
-from trackerpose_ros.report.series import Series, rate_hz
+from trackerpose_ros.report.series import NS_PER_S, Series, rate_hz
 
 NAN = float('nan')
 XYZ = ('x', 'y', 'z')
 HEAD_AXES = ('azimuth', 'elevation')
 HEADER = 'std_msgs/msg/Header'
+# Stamps of one clock span at most this many times the topic's receive span (at least 1 s): rig
+# time runs at most this much faster than the recorder's clock. A wider span mixes clocks, e.g.
+# wall time (~1.8e9 s) among rig-time stamps (~1 s).
+CLOCK_SPAN_FACTOR = 1000
 
 
 def _position(msg: Any) -> tuple[float, float, float]:
@@ -94,9 +98,8 @@ QUANTITY = {q.key: q for q in QUANTITIES}
 class TopicSummary:
     """Count of one topic; span of its ``header.stamp`` (types with a header) and receive times.
 
-    ``stamp_rate_hz`` is over the header stamps, NaN when the type has none or they do not
-    increase in receive order (publishers on different clocks, e.g. ``/diagnostics``);
-    ``receive_rate_hz`` over the recorder's receive times.
+    ``stamp_rate_hz`` is over the header stamps, NaN when the type has none or they come from
+    several clocks (:attr:`mixed_clocks`); ``receive_rate_hz`` over the recorder's receive times.
     """
 
     name: str
@@ -107,10 +110,26 @@ class TopicSummary:
     ordered: bool
     first_receive_ns: int | None
     last_receive_ns: int | None
+    zero_stamps: int = 0
+
+    @property
+    def mixed_clocks(self) -> bool:
+        """The stamps come from several clocks (publishers on different clocks, e.g.
+        ``/diagnostics``: ``trigger_clock`` stamps wall time, other nodes rig time, and some
+        stamp 0 before the clock starts): they do not increase in receive order, or some are 0
+        and others not, or they span orders of magnitude more than the receive times
+        (:data:`CLOCK_SPAN_FACTOR`). ``False`` for a type without a header."""
+        if self.first_stamp_ns is None or self.last_stamp_ns is None:
+            return False
+        if not self.ordered or 0 < self.zero_stamps < self.count:
+            return True
+        received = (self.last_receive_ns or 0) - (self.first_receive_ns or 0)
+        return (self.last_stamp_ns - self.first_stamp_ns
+                > CLOCK_SPAN_FACTOR * max(received, NS_PER_S))
 
     @property
     def stamp_rate_hz(self) -> float:
-        if not self.ordered:
+        if self.mixed_clocks:
             return NAN
         return rate_hz(self.count, self.first_stamp_ns, self.last_stamp_ns)
 
@@ -147,12 +166,14 @@ class _TopicTally:
         self.stamps: list[int | None] = [None, None]
         self.received: list[int | None] = [None, None]
         self.ordered = self.has_header
+        self.zero_stamps = 0
 
     def add(self, time_ns: int, data: bytes) -> None:
         self.count += 1
         self.received = [self.received[0] if self.count > 1 else time_ns, time_ns]
         if self.has_header:
             t = cdr_stamp_ns(data)
+            self.zero_stamps += t == 0
             if self.stamps[1] is not None and t < self.stamps[1]:
                 self.ordered = False
             first = t if self.stamps[0] is None else min(self.stamps[0], t)
@@ -160,7 +181,7 @@ class _TopicTally:
 
     def summary(self) -> TopicSummary:
         return TopicSummary(self.name, self.msgtype, self.count, *self.stamps, self.ordered,
-                            *self.received)
+                            *self.received, zero_stamps=self.zero_stamps)
 
 
 def read_run(path: str | Path) -> RunData:

@@ -19,6 +19,8 @@ COLOURS = {'truth': 'k', 'measured': 'tab:blue', 'spherical': 'tab:orange',
 LABELS = {'truth': 'truth', 'measured': 'measured (/tracker/point)',
           'spherical': 'spherical, raw n0 (/tracker/spherical)', 'fused': 'fused (/fusion/odom)'}
 _LINE = {'lw': 0.8}
+# Estimates whose per-axis error positions.png shows.
+AXIS_ERRORS = ('measured', 'fused')
 
 
 def _gapped(t_s: np.ndarray, values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -37,12 +39,28 @@ def _absent(ax, *keys: str) -> None:
             transform=ax.transAxes, color='tab:gray')
 
 
-def _position_panel(ax, run: RunData, axis: int) -> None:
-    for key in ('truth', *ESTIMATES):
-        if run.has(key):
-            t, v = _gapped(run.series[key].t_s, run.series[key].values[:, axis])
-            ax.plot(t, v, color=COLOURS[key], label=LABELS[key], **_LINE)
-    ax.set_ylabel(f'{XYZ[axis]} [m]')
+def _truth_panel(ax, run: RunData, axis: int) -> None:
+    if not run.has('truth'):
+        _absent(ax, 'truth')
+        return
+    t, v = _gapped(run.series['truth'].t_s, run.series['truth'].values[:, axis])
+    ax.plot(t, v, color=COLOURS['truth'], label=LABELS['truth'], **_LINE)
+    ax.set_ylabel(f'truth {XYZ[axis]} [m]')
+
+
+def _axis_error_panel(ax, comps: dict[str, Comparison], axis: int) -> None:
+    """One component of ``estimate − truth`` [µm] of the estimates in :data:`AXIS_ERRORS`."""
+    drawn = False
+    for key in AXIS_ERRORS:
+        c = comps.get(key)
+        if c is not None and c.stats is not None:
+            t, v = _gapped(c.t_s, c.error_m[:, axis])
+            ax.plot(t, UM_PER_M * v, color=COLOURS[key], label=f'{key} − truth', **_LINE)
+            drawn = True
+    if not drawn:
+        ax.text(0.5, 0.5, 'no measured or fused sample matches a truth stamp', ha='center',
+                va='center', transform=ax.transAxes, color='tab:gray')
+    ax.set_ylabel(f'error {XYZ[axis]} [µm]')
 
 
 def _error_panel(ax, comps: dict[str, Comparison]) -> None:
@@ -104,9 +122,10 @@ def _axes_panel(ax, run: RunData, key: str) -> None:
         _absent(ax, key)
         return
     s, q = run.series[key], QUANTITY[key]
+    factor, unit = SCALE.get(key, (1.0, q.unit))
     for label, colour in zip(s.labels, ('tab:blue', 'tab:red'), strict=False):
-        ax.plot(s.t_s, s.column(label), color=colour, label=label, **_LINE)
-    ax.set_ylabel(f'{q.what} [{q.unit}]')
+        ax.plot(s.t_s, factor * s.column(label), color=colour, label=label, **_LINE)
+    ax.set_ylabel(f'{q.what} [{unit}]')
     ax.legend(fontsize=7)
 
 
@@ -120,9 +139,13 @@ def _environment_panel(ax, run: RunData, key: str) -> None:
     ax.set_ylabel(f'{key} [{unit}]')
 
 
-def _figure(rows: int, cols: int, title: str, height_in: float = 2.2) -> tuple[Figure, list]:
+def _figure(rows: int, cols: int, title: str, height_in: float = 2.2,
+            sharex: bool | None = None) -> tuple[Figure, list]:
+    """Panels in row order; they share the x axis (rig time) when ``sharex``, by default when
+    there is one column."""
     fig = Figure(figsize=(9.0, height_in * rows), layout='constrained')
-    axes = list(np.atleast_1d(fig.subplots(rows, cols, squeeze=False, sharex=cols == 1)).ravel())
+    share = cols == 1 if sharex is None else sharex
+    axes = list(np.atleast_1d(fig.subplots(rows, cols, squeeze=False, sharex=share)).ravel())
     fig.suptitle(title, fontsize=10)
     return fig, axes
 
@@ -132,21 +155,27 @@ def _last_x_label(axes: list) -> None:
 
 
 def positions(run: RunData, comps: dict[str, Comparison]) -> Figure | None:
+    """Left: truth x, y, z [m]; right: measured − truth and fused − truth per axis [µm]."""
     if not any(run.has(k) for k in ('truth', *ESTIMATES)):
         return None
-    fig, axes = _figure(3, 1, 'SMR position in tracker: truth, measured, fused')
-    for axis, ax in enumerate(axes):
-        _position_panel(ax, run, axis)
-    axes[0].legend(fontsize=7)
-    _last_x_label(axes)
+    fig, axes = _figure(3, 2, 'SMR position in tracker: truth [m] and estimate − truth [µm]',
+                        sharex=True)
+    for axis in range(3):
+        _truth_panel(axes[2 * axis], run, axis)
+        _axis_error_panel(axes[2 * axis + 1], comps, axis)
+    if axes[1].get_lines():
+        axes[1].legend(fontsize=7)
+    for ax in axes[-2:]:
+        ax.set_xlabel('rig time [s]')
     return fig
 
 
 def errors(run: RunData, comps: dict[str, Comparison]) -> Figure | None:
+    """Top: |estimate − truth| over rig time; bottom: its histogram (independent x axes)."""
     if not comps:
         return None
     fig, axes = _figure(2, 1, 'Position error against /rig/truth/odom (matched by stamp)',
-                        height_in=2.8)
+                        height_in=2.8, sharex=False)
     _error_panel(axes[0], comps)
     axes[0].set_xlabel('rig time [s]')
     _histogram_panel(axes[1], comps)

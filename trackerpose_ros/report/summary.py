@@ -6,14 +6,17 @@ import math
 
 import numpy as np
 
-from trackerpose_ros.report.extract import QUANTITY, RunData
+from trackerpose_ros.report.extract import QUANTITY, RunData, TopicSummary
 from trackerpose_ros.report.series import NS_PER_S, Comparison, compare, lock_fraction
 
 # Position estimates compared with /rig/truth/odom, in report order: raw, compensated, fused.
 ESTIMATES = ('spherical', 'measured', 'fused')
 UM_PER_M = 1e6
 # Display units of quantities not shown in SI.
-SCALE = {'pressure': (0.01, 'hPa'), 'humidity': (100.0, '%')}
+SCALE = {'pressure': (0.01, 'hPa'), 'humidity': (100.0, '%'), 'voltage': (1e3, 'mV'),
+         'current': (1e3, 'mA')}
+# Significant digits of the controller effort levels.
+EFFORT_DIGITS = 3
 
 
 def comparisons(run: RunData, tolerance_ns: int = 0) -> dict[str, Comparison]:
@@ -29,6 +32,13 @@ def _s(ns: int | None) -> str:
     return '-' if ns is None else f'{ns / NS_PER_S:.6f}'
 
 
+def _stamp_span(t: TopicSummary) -> tuple[str, str]:
+    """First and last stamp; ``-`` for a topic stamped from several clocks."""
+    if t.mixed_clocks:
+        return '-', '-'
+    return _s(t.first_stamp_ns), _s(t.last_stamp_ns)
+
+
 def _um(values) -> str:
     return ' / '.join(f'{UM_PER_M * v:.2f}' for v in np.atleast_1d(values))
 
@@ -42,12 +52,14 @@ def _topic_table(run: RunData) -> list[str]:
              '| receive rate [Hz] |',
              '|---|---|---:|---:|---:|---:|---:|']
     for t in sorted(run.topics, key=lambda t: t.name):
+        first, last = _stamp_span(t)
         lines.append(f'| {t.name} | {t.msgtype} | {t.count} | {_rate(t.stamp_rate_hz)} '
-                     f'| {_s(t.first_stamp_ns)} | {_s(t.last_stamp_ns)} '
+                     f'| {first} | {last} '
                      f'| {_rate(t.receive_rate_hz)} |')
     lines.append('')
     lines.append('*rate* and stamps: `header.stamp` (rig time; `-` for types without a header or '
-                 'stamps from several clocks); *receive rate*: the recorder\'s receive times.')
+                 'stamps from several clocks, e.g. wall time or 0 among rig-time stamps); '
+                 '*receive rate*: the recorder\'s receive times.')
     return lines
 
 
@@ -90,7 +102,22 @@ def _spot(run: RunData) -> list[str]:
     return lines
 
 
-def _levels(run: RunData, keys: tuple[str, ...], rms: bool = False) -> list[str]:
+def _sig(value: float, digits: int) -> str:
+    """``value`` with ``digits`` significant digits in fixed notation: -0.00176 → ``-0.00176``,
+    -12.38 → ``-12.4``, 4527.7 → ``4530``."""
+    if value == 0 or not math.isfinite(value):
+        return f'{value:g}'
+    decimals = digits - 1 - math.floor(math.log10(abs(value)))
+    return f'{round(value, decimals):.{max(decimals, 0)}f}'
+
+
+def _levels(run: RunData, keys: tuple[str, ...], rms: bool = False,
+            digits: int | None = None) -> list[str]:
+    """Mean, min, max (and rms) of each column; ``digits`` significant digits each, or ``%.6g``
+    when ``None``."""
+    def fmt(v: float) -> str:
+        return f'{v:.6g}' if digits is None else _sig(float(v), digits)
+
     lines = []
     for key in (k for k in keys if run.has(k)):
         q, series = QUANTITY[key], run.series[key]
@@ -101,9 +128,9 @@ def _levels(run: RunData, keys: tuple[str, ...], rms: bool = False) -> list[str]
             if not len(v):
                 continue
             name = q.what if len(series.labels) == 1 else f'{q.what}, {label}'
-            extra = f', rms {np.sqrt(np.mean(v ** 2)):.4g} {unit}' if rms else ''
-            lines.append(f'- {name}: mean {v.mean():.6g} {unit}, min {v.min():.6g}, '
-                         f'max {v.max():.6g}{extra} ({len(v)} samples)')
+            extra = f', rms {fmt(np.sqrt(np.mean(v ** 2)))} {unit}' if rms else ''
+            lines.append(f'- {name}: mean {fmt(v.mean())} {unit}, min {fmt(v.min())} {unit}, '
+                         f'max {fmt(v.max())} {unit}{extra} ({len(v)} samples)')
     return lines or ['(none in the bag)']
 
 
@@ -119,7 +146,8 @@ def markdown(run: RunData, comps: dict[str, Comparison], figures: list[str]) -> 
              f'## Position error against {QUANTITY["truth"].topic}', '',
              *_error_table(run, comps), '',
              f'## PSD spot ({QUANTITY["centroid"].topic})', '', *_spot(run), '',
-             '## Controller effort', '', *_levels(run, ('voltage', 'current'), rms=True), '',
+             '## Controller effort', '', *_levels(run, ('voltage', 'current'), rms=True,
+                                                digits=EFFORT_DIGITS), '',
              '## Environment', '',
              *_levels(run, ('temperature', 'pressure', 'humidity', 'illuminance')), '']
     if run.missing:
