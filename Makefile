@@ -15,8 +15,10 @@ $(VENV)/.installed: setup.py
 	touch $@
 
 demo: setup
+	rm -rf out/demo
 	$(BIN)/trackerpose rig --config config/rig.yaml --clock lockstep --compose \
-	    --duration $(DEMO_SECONDS) --summary
+	    --duration $(DEMO_SECONDS) --record out/demo/bag
+	$(BIN)/trackerpose report out/demo/bag --out out/demo/report
 
 lint: setup
 	$(BIN)/ruff check trackerpose_ros test examples
