@@ -184,9 +184,12 @@ def run_linearity(out_dir: Path, seed: int, quick: bool) -> ExperimentResult:
                         f'{min(stage_r2):.4f}–{max(stage_r2):.4f} (10 µm stage)',
                         'agrees (≥ 0.998); our PSD noise (≈1.5 µm per trigger, averaged) is far '
                         f'below the ≈{implied[0] * 1e6:.0f}–{implied[1] * 1e6:.0f} µm scatter '
-                        'the paper\'s R² implies; a stage of 10 µm repeatability brings R² to '
-                        'the paper\'s level'),
-        PaperComparison('Table 2', 'slope per axis and direction', '≈ 1',
+                        'the paper\'s R² implies; a stage of 10 µm repeatability brings R² '
+                        + (f'to the paper\'s level ({min(stage_r2):.4f}–{max(stage_r2):.4f})'
+                           if min(stage_r2) >= 0.998 else
+                           f'down to {min(stage_r2):.4f}–{max(stage_r2):.4f}, around the '
+                           'paper\'s 0.998')),
+        PaperComparison('Table 2', 'slope per axis and direction (exact stage)', '≈ 1',
                         f'{min(slopes):.4f}–{max(slopes):.4f}',
                         'agrees (within 2 %: pin-cushion and ambient bias are ≈1e-4 here)'),
     ]
