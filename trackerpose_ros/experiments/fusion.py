@@ -32,6 +32,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from matplotlib import ticker
 from matplotlib.figure import Figure
 
 from trackerpose_ros.config import apply_scenario, apply_set, default_config_path, load_rig_config
@@ -450,6 +451,12 @@ def _smooth(values: np.ndarray, n: int = 20) -> np.ndarray:
     return np.convolve(values, np.ones(n) / n, mode='same')
 
 
+def _case_label(name: str, f: Fused, rate_hz: float) -> str:
+    """The case's name, with its length where it ran shorter than the others (``no wait``)."""
+    return f'{name} (first {(int(f.k.max()) + 1) / rate_hz:g} s)' if name == 'delays, no wait' \
+        else name
+
+
 def draw(out_dir: Path, fused: dict, ev: Evaluation, singles: dict, occlusion: dict,
          running: np.ndarray, settle_k: int, window_k: tuple[int, int], rate: float) -> None:
     fig = Figure(figsize=(15, 17))
@@ -498,7 +505,8 @@ def draw(out_dir: Path, fused: dict, ev: Evaluation, singles: dict, occlusion: d
                          ('delays, unsynced', 'tab:purple')):
         f = fused[name]
         w = f.k >= settle_k
-        ax.plot(f.k[w] / rate, _smooth(ev.error(f)[w]) * 1e6, lw=0.8, color=colour, label=name)
+        ax.plot(f.k[w] / rate, _smooth(ev.error(f)[w]) * 1e6, lw=0.8, color=colour,
+                label=_case_label(name, f, rate))
     ax.set(title='Fig. 4: delays IMU 50, encoders 30 samples (20 ms mean)',
            xlabel='scenario time [s]', ylabel='position error [µm]')
     ax.legend(fontsize=7)
@@ -541,8 +549,11 @@ def draw(out_dir: Path, fused: dict, ev: Evaluation, singles: dict, occlusion: d
     ax = axes[7]
     names = [n for n in fused if n != 'Q x1']  # 'occlusion' includes the coasting
     rmse = [ev.summary(fused[n], settle_k, int(fused[n].k.max()) + 1)['rmse_um'] for n in names]
-    ax.barh(names, rmse, color='tab:blue')
+    bars = ax.barh([_case_label(n, fused[n], rate) for n in names], rmse, color='tab:blue')
+    ax.bar_label(bars, labels=[f'{v:.1f}' for v in rmse], fontsize=7, padding=2)
     ax.set_xscale('log')
+    ax.xaxis.set_major_formatter(ticker.FuncFormatter(lambda v, _: f'{v:g}'))
+    ax.xaxis.set_minor_formatter(ticker.NullFormatter())
     ax.set(title='position RMSE by case', xlabel='RMSE [µm] (after settling)')
     fig.tight_layout()
     fig.savefig(Path(out_dir) / 'fusion.png', dpi=80)
