@@ -104,6 +104,30 @@ def test_lone_mcap_from_the_mcap_ros2_writer_plays_back_completely_and_in_order(
     assert 0.8 < arrivals[-1] - arrivals[0] < 3.0
 
 
+def test_a_player_waiting_for_subscribers_loses_nothing_to_a_late_one(graph, tmp_path):
+    lone = tmp_path / 'foxglove.mcap'
+    _write_foxglove_mcap(lone, 500)
+    player = _player(graph, lone, 'wait_for_subscribers_s:=30.0', 'rate:=5.0')
+    graph.until(lambda: graph.node.count_publishers('/chatter'), 20, 'the player publisher')
+    # Longer than the whole playback (1 s at rate 5) before anyone subscribes.
+    started = time.monotonic()
+    graph.until(lambda: time.monotonic() - started >= 2.0, 5, 'a late subscriber')
+    received = []
+    graph.node.create_subscription(String, '/chatter', lambda m: received.append(m.data),
+                                   QoSProfile(depth=1000))
+    graph.until(lambda: len(received) == 500, 30, '500 messages')
+    _finish(graph, player)
+    assert received == [str(i) for i in range(500)]
+
+
+def test_a_player_gives_up_waiting_for_subscribers_with_a_warning(graph, tmp_path):
+    lone = tmp_path / 'foxglove.mcap'
+    _write_foxglove_mcap(lone, 5)
+    output = _finish(graph, _player(graph, lone, 'wait_for_subscribers_s:=0.5'))
+    assert 'playing although no subscriber after 0.5 s: /chatter' in output
+    assert 'played 5 messages' in output
+
+
 def test_real_sqlite3_fixture_with_test_msgs_plays(graph):
     basic = _listen(graph, BasicTypes, '/test_topic')
     arrays = _listen(graph, Arrays, '/array_topic')

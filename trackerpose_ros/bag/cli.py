@@ -43,6 +43,8 @@ from trackerpose_ros.nodes.runner import EXIT_BAD_PARAMETER
 
 # ``--clock`` without a value: rosbag2's default /clock rate.
 DEFAULT_CLOCK_HZ = 40.0
+# How long --wait-for-subscribers waits by default [s of wall time].
+DEFAULT_SUBSCRIBER_WAIT_S = 30.0
 
 
 def _add_record(sub) -> None:
@@ -81,6 +83,10 @@ def _add_play(sub) -> None:
                    help='publish topic OLD as NEW')
     p.add_argument('-p', '--start-paused', action='store_true',
                    help='wait for the ~/resume or ~/play_next service')
+    p.add_argument('--wait-for-subscribers', dest='wait_for_subscribers_s', type=float,
+                   nargs='?', const=DEFAULT_SUBSCRIBER_WAIT_S, default=0.0, metavar='S',
+                   help='before playing, wait until every played topic has a subscriber (at '
+                        f'most S seconds, default {DEFAULT_SUBSCRIBER_WAIT_S:g})')
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -140,7 +146,7 @@ def _play_options(args: argparse.Namespace) -> PlayOptions:
     return PlayOptions(
         bag=args.bag, rate=args.rate, clock_hz=args.clock_hz, loop=args.loop,
         start_offset=args.start_offset, topics=tuple(args.topics), remap=tuple(args.remap),
-        start_paused=args.start_paused)
+        start_paused=args.start_paused, wait_for_subscribers_s=args.wait_for_subscribers_s)
 
 
 _NODES = {'record': (_record_options, BagRecorderNode, 'bag_recorder'),

@@ -105,6 +105,10 @@ class PlayOptions:
     topics: tuple[str, ...] = _option((), 'play only these topics; empty = all', element=str)
     remap: tuple[str, ...] = _option((), 'rename topics, entries old:=new', element=str)
     start_paused: bool = _option(False, 'wait for ~/resume (or ~/play_next) before playing')
+    wait_for_subscribers_s: float = _option(
+        0.0, 'before playing, wait up to this long until every played topic has a subscriber '
+        '(a recorder or node started beside the player loses nothing); 0 = start at once', 's',
+        low=0.0, high=3600.0)
 
     def __post_init__(self) -> None:
         validate(self)

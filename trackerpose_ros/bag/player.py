@@ -26,10 +26,13 @@ from trackerpose_ros.bag.options import PlayOptions, absolute, parse_remaps
 from trackerpose_ros.bag.qos import offer_for_recorded
 from trackerpose_ros.bag.reading import Bag
 from trackerpose_ros.nodes.params import ParameterError
+from trackerpose_ros.nodes.qos import MATCH_SETTLE_S
 
 _NS_PER_S = 1_000_000_000
 # How long the end of playback waits, in all, for subscribers to acknowledge the last messages.
 ACK_TIMEOUT_S = 1.0
+# How often the wait for subscribers looks at the publishers' match counts [s].
+SUBSCRIBER_POLL_S = 0.05
 # Longest single wait of the playback thread, so pause and stop are noticed promptly.
 _MAX_WAIT_S = 0.1
 
@@ -107,7 +110,9 @@ class Player:
             raise ParameterError(f'start_offset = {options.start_offset:g} s is past the end of '
                                  f'{self._bag.path}, which lasts {duration_s:.9g} s')
         self._publishers = self._create_publishers(parse_remaps(options.remap))
-        self._clock = PlaybackClock(self._start_ns, options.rate, options.start_paused)
+        # Frozen while waiting for subscribers, so playback starts at the bag's start after it.
+        self._clock = PlaybackClock(self._start_ns, options.rate,
+                                    options.start_paused or options.wait_for_subscribers_s > 0)
         self._cv = threading.Condition()
         self._step_request = False
         self._step_result: bool | None = None
@@ -189,8 +194,30 @@ class Player:
                 self._cv.wait(min(wait, _MAX_WAIT_S))
             return False
 
+    def _wait_for_subscribers(self) -> None:
+        """Hold playback until every played topic has a subscriber, or the wait is over."""
+        deadline = time.monotonic() + self._options.wait_for_subscribers_s
+        while not self._stopping and time.monotonic() < deadline:
+            alone = [t for t, p in self._publishers.items() if p.get_subscription_count() == 0]
+            if not alone:
+                # A subscriber matches us a few ms after we match it (qos.MATCH_SETTLE_S).
+                time.sleep(MATCH_SETTLE_S)
+                break
+            time.sleep(SUBSCRIBER_POLL_S)
+        else:
+            if not self._stopping:
+                self._node.get_logger().warning(
+                    'playing although no subscriber after '
+                    f'{self._options.wait_for_subscribers_s:g} s: ' + ', '.join(alone))
+        if not self._options.start_paused:
+            with self._cv:
+                self._clock.resume()
+                self._cv.notify_all()
+
     def _run(self) -> None:
         last_ns = self._start_ns
+        if self._options.wait_for_subscribers_s > 0:
+            self._wait_for_subscribers()
         try:
             for topic, time_ns, data in self._messages():
                 if not self._wait_until_due(time_ns):
