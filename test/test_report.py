@@ -19,6 +19,7 @@ from trackerpose_ros.bag.msgtypes import describe
 from trackerpose_ros.bag.writer import BagWriter
 from trackerpose_ros.cli import main as trackerpose
 from trackerpose_ros.report import figures
+from trackerpose_ros.report.checks import is_trouble_counter
 from trackerpose_ros.report.cli import default_out_dir, write_report
 from trackerpose_ros.report.extract import cdr_stamp_ns, read_run
 from trackerpose_ros.report.series import Series, compare, error_stats, match_stamps, rate_hz
@@ -361,3 +362,106 @@ def test_the_effort_levels_are_in_millivolts_and_milliamperes_with_three_digits(
             'rms 4530 mV (10 samples)') in summary
     assert ('- motor currents, elevation: mean 20.0 mA, min 20.0 mA, max 20.0 mA, '
             'rms 20.0 mA (10 samples)') in summary
+
+
+# ---------------------------------------------------------------------------------------------
+# Problems: frames off the rig's contract, troubled nodes on /diagnostics
+
+
+def _status(name: str, level: int, message: str, counters: dict[str, object]) -> object:
+    return T['diagnostic_msgs/msg/DiagnosticStatus'](
+        level=level, name=name, message=message, hardware_id='',
+        values=[T['diagnostic_msgs/msg/KeyValue'](key=k, value=str(v))
+                for k, v in counters.items()])
+
+
+def _diagnostic_array(k: int, *statuses) -> object:
+    return T['diagnostic_msgs/msg/DiagnosticArray'](header=_header(k, ''), status=list(statuses))
+
+
+def test_a_clean_bag_has_no_problems_section(full_bag, tmp_path):
+    run = read_run(full_bag)
+    assert run.checks.problems() == []
+    assert set(run.checks.frames) == {'/rig/truth/odom', '/tracker/point', '/fusion/odom'}
+    summary = write_report(full_bag, tmp_path / 'out')
+    assert '## Problems' not in summary
+    assert '| fused | /fusion/odom | 9 | 1.00 |' in summary
+    fused_row = summary.split('| fused | /fusion/odom |', 1)[1].split('\n', 1)[0]
+    assert fused_row.endswith('| 0 | 1 | 0 |')
+
+
+def test_odometry_in_another_frame_is_a_problem_naming_topic_frame_and_count(tmp_path):
+    full = _full_messages()
+    msgtype, fused = full['/fusion/odom']
+    for _, msg in fused[:7]:
+        msg.header.frame_id = 'map'
+    fused[7][1].child_frame_id = 'base_link'
+    full['/fusion/odom'] = (msgtype, fused)
+    bag = tmp_path / 'frames'
+    _write(bag, full)
+    summary = write_report(bag, tmp_path / 'out')
+    head, rest = summary.split('## Problems', 1)
+    assert '## Topics' not in head and '## Topics' in rest
+    problems = rest.split('## Topics', 1)[0]
+    assert ("/fusion/odom: 7 of 10 messages have `header.frame_id` 'map' (expected 'tracker')"
+            in problems)
+    assert ("/fusion/odom: 1 of 10 messages have `child_frame_id` 'base_link' (expected 'smr')"
+            in problems)
+    assert '/tracker/point' not in problems.split('Frames are checked', 1)[0]
+    fused_row = summary.split('| fused | /fusion/odom |', 1)[1].split('\n', 1)[0]
+    assert fused_row.endswith('| 0 | 1 | 8 |')
+    measured_row = summary.split('| measured | /tracker/point |', 1)[1].split('\n', 1)[0]
+    assert measured_row.endswith('| 0 |')
+
+
+def test_a_point_in_another_frame_is_a_problem(tmp_path):
+    full = _full_messages()
+    for _, msg in full['/tracker/point'][1][:2]:
+        msg.header.frame_id = ''
+    bag = tmp_path / 'point'
+    _write(bag, full)
+    problems = read_run(bag).checks.problems()
+    assert problems == ["/tracker/point: 2 of 10 messages have `header.frame_id` '' "
+                        "(expected 'tracker')"]
+
+
+def test_lockstep_stalls_and_trouble_counters_on_diagnostics_are_problems(tmp_path):
+    bag = tmp_path / 'stall'
+    full = _full_messages()
+    _write(bag, {'/rig/truth/odom': full['/rig/truth/odom'],
+                 '/diagnostics': ('diagnostic_msgs/msg/DiagnosticArray', [
+                     (0, _diagnostic_array(0, _status('/trigger_clock', 0, 'running',
+                                                      {'lockstep_timeouts': 0}))),
+                     (1, _diagnostic_array(1, _status('/ekf_fusion', 1, 'waiting', {}))),
+                     (2, _diagnostic_array(2, _status('/ekf_fusion', 0, 'fusing',
+                                                      {'rejected_tracker_point': 0}))),
+                     (3, _diagnostic_array(3, _status('/tracker_head', 1, 'late commands',
+                                                      {'late_commands': 2}))),
+                     (4, _diagnostic_array(4, _status('/tracker_head', 0, 'tracking',
+                                                      {'late_commands': 2,
+                                                       'command_latency_triggers': 1,
+                                                       'samples_ok': 9}))),
+                     (5, _diagnostic_array(5, _status(
+                         '/trigger_clock', 1, 'lockstep stall at trigger 4',
+                         {'lockstep_timeouts': 3, 'future_stamps': 0, 'trigger_index': 9,
+                          'achieved_rate_hz': '12.5'}))),
+                 ])})
+    summary = write_report(bag, tmp_path / 'out')
+    problems = summary.split('## Problems', 1)[1].split('## Topics', 1)[0]
+    assert '/trigger_clock: last status WARN "lockstep stall at trigger 4"' in problems
+    assert '/trigger_clock: `lockstep_timeouts` = 3' in problems
+    assert 'future_stamps' not in problems.split('Frames are checked', 1)[0]
+    # an earlier WARN with a counted trouble is named; a cleared start-up WARN is not a problem
+    assert '/tracker_head: `late_commands` = 2 (last WARN: "late commands")' in problems
+    assert 'command_latency_triggers' not in problems
+    assert '/ekf_fusion' not in problems
+
+
+@pytest.mark.parametrize('key, trouble', [
+    ('rejected_tracker_point', True), ('lockstep_timeouts', True), ('trigger_timeouts', True),
+    ('future_stamps', True), ('late_commands', True), ('encoders_late', True),
+    ('triggers_missed', True), ('triggers_out_of_order', True), ('duplicate_blocks', True),
+    ('centroids_missing', True), ('command_latency_triggers', False), ('samples_ok', False),
+    ('blocks', False), ('trigger_index', False), ('pressure_readings', False)])
+def test_trouble_counters_are_matched_on_whole_words(key, trouble):
+    assert is_trouble_counter(key) is trouble

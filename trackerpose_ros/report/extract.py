@@ -19,6 +19,13 @@ from trackerpose_ros.bag.msgtypes import first_field_type, typestore
 from trackerpose_ros.bag.reading import Bag
 from trackerpose_ros.cdr import header_stamp_ns as cdr_stamp_ns
 from trackerpose_ros.core.spherical import spherical_to_cartesian
+from trackerpose_ros.report.checks import (
+    DIAGNOSTICS_TOPIC,
+    DIAGNOSTICS_TYPE,
+    EXPECTED_FRAMES,
+    Checks,
+    FrameCheck,
+)
 from trackerpose_ros.report.series import NS_PER_S, Series, rate_hz
 
 NAN = float('nan')
@@ -149,6 +156,7 @@ class RunData:
     topics: list[TopicSummary]
     series: dict[str, Series] = field(default_factory=dict)
     missing: dict[str, str] = field(default_factory=dict)
+    checks: Checks = field(default_factory=Checks)
 
     def has(self, *keys: str) -> bool:
         return all(k in self.series for k in keys)
@@ -206,16 +214,23 @@ def read_run(path: str | Path) -> RunData:
             else:
                 wanted[q.topic] = q
         samples: dict[str, tuple[list[int], list]] = {q.key: ([], []) for q in wanted.values()}
+        checks = Checks({topic: FrameCheck(topic, *frames)
+                         for topic, frames in EXPECTED_FRAMES.items() if topic in wanted})
+        diagnostics = types.get(DIAGNOSTICS_TOPIC) == DIAGNOSTICS_TYPE
         for topic, time_ns, data in bag.messages():
             tallies[topic].add(time_ns, data)
+            if diagnostics and topic == DIAGNOSTICS_TOPIC:
+                checks.add_diagnostics(store.deserialize_cdr(data, DIAGNOSTICS_TYPE))
             q = wanted.get(topic)
             if q is not None:
                 msg = store.deserialize_cdr(data, q.msgtype)
+                if topic in checks.frames:
+                    checks.frames[topic].add(msg)
                 stamps, values = samples[q.key]
                 stamps.append(cdr_stamp_ns(data))
                 values.append(q.read(msg))
         run = RunData(Path(path), bag.storage_id, bag.start_ns, bag.end_ns,
-                      [t.summary() for t in tallies.values()], missing=missing)
+                      [t.summary() for t in tallies.values()], missing=missing, checks=checks)
     for key, (stamps, values) in samples.items():
         q = QUANTITY[key]
         if stamps:

@@ -6,6 +6,7 @@ import math
 
 import numpy as np
 
+from trackerpose_ros.report.checks import EXPECTED_FRAMES
 from trackerpose_ros.report.extract import QUANTITY, RunData, TopicSummary
 from trackerpose_ros.report.series import NS_PER_S, Comparison, compare, lock_fraction
 
@@ -63,26 +64,49 @@ def _topic_table(run: RunData) -> list[str]:
     return lines
 
 
+def _wrong_frames(run: RunData, topic: str) -> str:
+    check = run.checks.frames.get(topic)
+    return '-' if check is None else str(check.wrong_count)
+
+
+def _problems(run: RunData) -> list[str]:
+    """The Problems section: wrong frames and troubled nodes; none when all is well."""
+    problems = run.checks.problems()
+    if not problems:
+        return []
+    return ['## Problems', '', *(f'- **{p}**' for p in problems), '',
+            'Frames are checked against the rig\'s contract (' + ', '.join(
+                f'{topic}: `{frame}`' + (f' → `{child}`' if child else '')
+                for topic, (frame, child) in EXPECTED_FRAMES.items()) + '); node status is the '
+            'last one on /diagnostics; a counter is trouble when > 0 and its name has one of '
+            'the words rejected, timeout(s), missed, late, missing, future, duplicate(s), '
+            'out_of_order.',
+            '']
+
+
 def _error_table(run: RunData, comps: dict[str, Comparison]) -> list[str]:
     if not comps:
         reason = run.missing.get('truth') if not run.has('truth') else 'no estimate in the bag'
         return [f'No comparison: {reason}.']
     lines = ['| estimate | topic | matched | RMSE [µm] | mean [µm] | max [µm] '
-             '| RMSE x / y / z [µm] | bias x / y / z [µm] | unmatched | NaN |',
-             '|---|---|---:|---:|---:|---:|---|---|---:|---:|']
+             '| RMSE x / y / z [µm] | bias x / y / z [µm] | unmatched | NaN | wrong frame |',
+             '|---|---|---:|---:|---:|---:|---|---|---:|---:|---:|']
     for key, c in comps.items():
         topic = QUANTITY[key].topic
+        wrong = _wrong_frames(run, topic)
         if c.stats is None:
             lines.append(f'| {key} | {topic} | 0 | - | - | - | - | - | {c.unmatched} '
-                         f'| {c.non_finite} |')
+                         f'| {c.non_finite} | {wrong} |')
             continue
         s = c.stats
         lines.append(f'| {key} | {topic} | {s.count} | {_um(s.rmse_m)} | {_um(s.mean_m)} '
                      f'| {_um(s.max_m)} | {_um(s.rmse_axes_m)} | {_um(s.bias_m)} '
-                     f'| {c.unmatched} | {c.non_finite} |')
+                     f'| {c.unmatched} | {c.non_finite} | {wrong} |')
     lines.append('')
     lines.append('Errors are estimate − truth at equal stamps; *unmatched*: samples without a '
-                 'truth sample at their stamp; *NaN*: matched samples without a value.')
+                 'truth sample at their stamp; *NaN*: matched samples without a value; '
+                 '*wrong frame*: messages in another frame than the rig\'s (see Problems; `-`: '
+                 f'not checked), {_wrong_frames(run, QUANTITY["truth"].topic)} of the truth.')
     return lines
 
 
@@ -135,13 +159,15 @@ def _levels(run: RunData, keys: tuple[str, ...], rms: bool = False,
 
 
 def markdown(run: RunData, comps: dict[str, Comparison], figures: list[str]) -> str:
-    """The report text: bag, topics, errors, spot, effort, environment, what is missing."""
+    """The report text: bag, problems (if any), topics, errors, spot, effort, environment,
+    what is missing."""
     duration = (run.end_ns - run.start_ns) / NS_PER_S
     count = sum(t.count for t in run.topics)
     lines = ['# Rig run report', '',
              f'Bag `{run.path}` ({run.storage_id}): {count} messages on {len(run.topics)} '
              f'topics, receive time {_s(run.start_ns)} … {_s(run.end_ns)} s '
              f'({duration:.3f} s).', '',
+             *_problems(run),
              '## Topics', '', *_topic_table(run), '',
              f'## Position error against {QUANTITY["truth"].topic}', '',
              *_error_table(run, comps), '',
