@@ -153,6 +153,19 @@ def test_real_split_fixture_plays_a_filtered_and_renamed_topic(graph):
     assert all(m.data.startswith('Hello, world!') for m in renamed)
 
 
+def test_excluded_topics_of_the_real_split_fixture_are_not_played(graph):
+    played = {t: _listen(graph, String, f'/{t}') for t in ('AAA', 'CCC')}
+    player = _player(graph, BAGS / 'wbag_mcap_split', 'start_paused:=true',
+                     'exclude_topics:=[BBB, /DDD, EEE, FFF, GGG, HHH, /nope]')
+    _ready(graph, '/AAA', '/CCC')
+    assert _call(graph, 'resume').success
+    graph.until(lambda: (len(played['AAA']), len(played['CCC'])) == (804, 742), 20,
+                "AAA's 804 and CCC's 742 messages")
+    output = _finish(graph, player)
+    assert 'played 1546 messages' in output
+    assert 'has no topic /nope to exclude' in output
+
+
 def test_paused_player_steps_with_play_next_and_publishes_bag_time_on_clock(graph, tmp_path):
     lone = tmp_path / 'steps.mcap'
     _write_foxglove_mcap(lone, 50)

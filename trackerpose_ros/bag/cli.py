@@ -79,6 +79,8 @@ def _add_play(sub) -> None:
                    help='skip this many seconds from the start')
     p.add_argument('--topics', nargs='+', default=[], metavar='TOPIC',
                    help='play only these topics')
+    p.add_argument('--exclude-topics', nargs='+', default=[], metavar='TOPIC',
+                   help='play every topic but these (as rosbag2\'s play --exclude-topics)')
     p.add_argument('--remap', '-m', nargs='+', default=[], metavar='OLD:=NEW',
                    help='publish topic OLD as NEW')
     p.add_argument('-p', '--start-paused', action='store_true',
@@ -145,7 +147,8 @@ def _record_options(args: argparse.Namespace) -> RecordOptions:
 def _play_options(args: argparse.Namespace) -> PlayOptions:
     return PlayOptions(
         bag=args.bag, rate=args.rate, clock_hz=args.clock_hz, loop=args.loop,
-        start_offset=args.start_offset, topics=tuple(args.topics), remap=tuple(args.remap),
+        start_offset=args.start_offset, topics=tuple(args.topics),
+        exclude_topics=tuple(args.exclude_topics), remap=tuple(args.remap),
         start_paused=args.start_paused, wait_for_subscribers_s=args.wait_for_subscribers_s)
 
 

@@ -103,6 +103,7 @@ class PlayOptions:
     loop: bool = _option(False, 'start again at the end')
     start_offset: float = _option(0.0, 'skip this much bag time from the start', 's', low=0.0)
     topics: tuple[str, ...] = _option((), 'play only these topics; empty = all', element=str)
+    exclude_topics: tuple[str, ...] = _option((), 'do not play these topics', element=str)
     remap: tuple[str, ...] = _option((), 'rename topics, entries old:=new', element=str)
     start_paused: bool = _option(False, 'wait for ~/resume (or ~/play_next) before playing')
     wait_for_subscribers_s: float = _option(

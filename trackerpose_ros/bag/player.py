@@ -138,7 +138,10 @@ class Player:
         """Publishers by bag topic name; names compare as absolute (``AAA`` is ``/AAA``)."""
         log = self._node.get_logger()
         by_name = {absolute(name): topic for name, topic in self._bag.topics.items()}
-        wanted = self._options.topics or list(by_name)
+        excluded = {absolute(name) for name in self._options.exclude_topics}
+        for name in sorted(excluded - set(by_name)):
+            log.warning(f'{self._bag.path} has no topic {name} to exclude')
+        wanted = [n for n in self._options.topics or list(by_name) if absolute(n) not in excluded]
         publishers = {}
         for name in wanted:
             topic = by_name.get(name)
