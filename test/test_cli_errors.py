@@ -59,18 +59,22 @@ def test_jobs_below_one_is_a_usage_error(capsys, command, jobs):
                         f">= 1, got '{jobs}'\n")
 
 
-def test_an_output_folder_that_cannot_be_created_is_one_line_naming_it(tmp_path, capsys):
-    afile = tmp_path / 'afile'
-    afile.write_text('')
+@pytest.fixture
+def afile(tmp_path):
+    """A regular file: nothing can be created under it."""
+    path = tmp_path / 'afile'
+    path.write_text('')
+    return path
+
+
+def test_an_output_folder_that_cannot_be_created_is_one_line_naming_it(afile, capsys):
     out = afile / 'experiments'
     assert trackerpose(['experiment', 'run', 'psd_linearity', '--out', str(out)]) == 2
     assert capsys.readouterr().err == (f'trackerpose experiment run: --out {out}: cannot write '
                                        'there: Not a directory\n')
 
 
-def test_a_calibration_file_that_cannot_be_written_is_one_line_naming_it(tmp_path, capsys):
-    afile = tmp_path / 'afile'
-    afile.write_text('')
+def test_a_calibration_file_that_cannot_be_written_is_one_line_naming_it(afile, capsys):
     target = afile / 'calibration.yaml'
     assert trackerpose(['calibrate', 'sphere', '--quick', '--calibration', str(target)]) == 2
     assert capsys.readouterr().out == (f'calibrate sphere: --calibration {target}: cannot write '

@@ -76,6 +76,14 @@ def parse_yaml(text: str) -> Any:
     return yaml.load(text, Loader=_Loader)
 
 
+def yaml_error_position(exc: yaml.YAMLError) -> str | None:
+    """``'line N, column M: problem'`` of a YAML syntax error, None if it has no position."""
+    mark = getattr(exc, 'problem_mark', None)
+    if mark is None:
+        return None
+    return f'line {mark.line + 1}, column {mark.column + 1}: {exc.problem}'
+
+
 def read_yaml_file(path: Path, what: str, unreadable: type[Exception] = ValueError) -> Any:
     """The YAML document in ``path``; ``unreadable`` (the file cannot be read) or ``ValueError``
     (invalid YAML: ``PATH, line N, column M: problem``) naming ``what`` and the path."""
@@ -85,12 +93,10 @@ def read_yaml_file(path: Path, what: str, unreadable: type[Exception] = ValueErr
         raise unreadable(f'cannot read {what} {path}: {exc.strerror}') from None
     try:
         return parse_yaml(text)
-    except yaml.MarkedYAMLError as exc:
-        mark = exc.problem_mark
-        raise ValueError(f'{path}, line {mark.line + 1}, column {mark.column + 1}: '
-                         f'{exc.problem}') from None
     except yaml.YAMLError as exc:
-        raise ValueError(f'{path}: invalid YAML: {exc}') from None
+        where = yaml_error_position(exc)
+        raise ValueError(f'{path}, {where}' if where else f'{path}: invalid YAML: {exc}') \
+            from None
 
 
 def config_dir() -> Path:

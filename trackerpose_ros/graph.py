@@ -68,6 +68,9 @@ TOPIC_TYPES: dict[str, str] = {
     '/diagnostics': 'diagnostic_msgs/msg/DiagnosticArray',
 }
 TRIGGER_CLOCK = 'trigger_clock'
+# Frames of CONTRACT.md: the tracker's measurement frame, the SMR (child of the odometries).
+TRACKER_FRAME = 'tracker'
+SMR_FRAME = 'smr'
 
 
 def node_spec(name: str) -> NodeSpec:

@@ -909,7 +909,7 @@ class Rig:
             live = [c.proc for c in self._children.values()
                     if c.proc is not None and c.proc.poll() is None]
             for child in self._children.values():
-                if child.proc is not None and child.proc.poll() is None:
+                if child.proc in live:
                     # A node still starting (importing, not yet in the graph) would print a
                     # KeyboardInterrupt traceback for SIGINT; SIGTERM ends it quietly.
                     _killpg(child.proc.pid, signal.SIGINT if child.up else signal.SIGTERM)

@@ -39,7 +39,7 @@ from scipy.spatial.transform import Rotation
 from trackerpose_ros.calibration.common import load_config
 from trackerpose_ros.calibration.files import load_calibration
 from trackerpose_ros.cli import bounded
-from trackerpose_ros.config import apply_set
+from trackerpose_ros.config import apply_set, yaml_error_position
 from trackerpose_ros.core.centroid import FpgaCentroid
 from trackerpose_ros.core.compensation import Calibration, CompensatorParams, EnvironmentCompensator
 from trackerpose_ros.core.devices import EncoderDevice, EnvironmentDevice, PsdDevice, TrackerDevice
@@ -458,10 +458,9 @@ def _read(reader: Callable[[Path], Any], path: Path) -> Any:
     try:
         return reader(path)
     except yaml.YAMLError as exc:
-        mark = getattr(exc, 'problem_mark', None)
-        where = f' at line {mark.line + 1}, column {mark.column + 1}' if mark else ''
-        raise ValueError(f'{path}: invalid YAML{where}: '
-                         f'{getattr(exc, "problem", None) or exc}') from None
+        where = yaml_error_position(exc)
+        raise ValueError(f'{path}: invalid YAML at {where}' if where
+                         else f'{path}: invalid YAML: {exc}') from None
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:

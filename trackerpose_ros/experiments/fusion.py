@@ -84,6 +84,7 @@ class Fused:
     placeholder: np.ndarray     # True where the instant got a placeholder, not an estimate
     front: FusionFrontEnd
     wall_s: float
+    until_k: int | None = None  # the run was cut before this trigger (shorter than the others)
 
 
 class _Tape:
@@ -149,7 +150,8 @@ def fuse(stream: Stream, ekf: EkfParams | None = None, output_delay_s: float | N
                  np.array([e.position_m for e in estimates]),
                  np.array([e.velocity_mps for e in estimates]),
                  np.array([np.sqrt(np.trace(e.pose_covariance[:3, :3])) for e in estimates]),
-                 np.array([e.placeholder for e in estimates], dtype=bool), front, wall_s)
+                 np.array([e.placeholder for e in estimates], dtype=bool), front, wall_s,
+                 until_k)
 
 
 def truth(params: RigParams, n: int) -> tuple[np.ndarray, np.ndarray]:
@@ -452,9 +454,8 @@ def _smooth(values: np.ndarray, n: int = 20) -> np.ndarray:
 
 
 def _case_label(name: str, f: Fused, rate_hz: float) -> str:
-    """The case's name, with its length where it ran shorter than the others (``no wait``)."""
-    return f'{name} (first {(int(f.k.max()) + 1) / rate_hz:g} s)' if name == 'delays, no wait' \
-        else name
+    """The case's name, with its length where its run was cut short (``no wait``)."""
+    return name if f.until_k is None else f'{name} (first {f.until_k / rate_hz:g} s)'
 
 
 def draw(out_dir: Path, fused: dict, ev: Evaluation, singles: dict, occlusion: dict,
@@ -462,6 +463,7 @@ def draw(out_dir: Path, fused: dict, ev: Evaluation, singles: dict, occlusion: d
     fig = Figure(figsize=(15, 17))
     axes = fig.subplots(4, 2).ravel()
     show = (fused['default'].k >= settle_k) & (fused['default'].k < settle_k + round(rate))
+    labels = {name: _case_label(name, f, rate) for name, f in fused.items()}
 
     ax = axes[0]
     for scale, colour in zip(Q_SCALES, ('tab:blue', 'tab:green', 'tab:red'), strict=True):
@@ -506,7 +508,7 @@ def draw(out_dir: Path, fused: dict, ev: Evaluation, singles: dict, occlusion: d
         f = fused[name]
         w = f.k >= settle_k
         ax.plot(f.k[w] / rate, _smooth(ev.error(f)[w]) * 1e6, lw=0.8, color=colour,
-                label=_case_label(name, f, rate))
+                label=labels[name])
     ax.set(title='Fig. 4: delays IMU 50, encoders 30 samples (20 ms mean)',
            xlabel='scenario time [s]', ylabel='position error [µm]')
     ax.legend(fontsize=7)
@@ -549,7 +551,7 @@ def draw(out_dir: Path, fused: dict, ev: Evaluation, singles: dict, occlusion: d
     ax = axes[7]
     names = [n for n in fused if n != 'Q x1']  # 'occlusion' includes the coasting
     rmse = [ev.summary(fused[n], settle_k, int(fused[n].k.max()) + 1)['rmse_um'] for n in names]
-    bars = ax.barh([_case_label(n, fused[n], rate) for n in names], rmse, color='tab:blue')
+    bars = ax.barh([labels[n] for n in names], rmse, color='tab:blue')
     ax.bar_label(bars, labels=[f'{v:.1f}' for v in rmse], fontsize=7, padding=2)
     ax.set_xscale('log')
     ax.xaxis.set_major_formatter(ticker.FuncFormatter(lambda v, _: f'{v:g}'))

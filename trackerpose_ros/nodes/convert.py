@@ -24,6 +24,7 @@ from nav_msgs.msg import Odometry
 from sensor_msgs.msg import Image, Imu, JointState
 
 from trackerpose_ros.core.clock import NS_PER_S
+from trackerpose_ros.graph import SMR_FRAME, TRACKER_FRAME
 
 ADC_CHANNELS = 4
 ADC_ENCODING = '16UC1'
@@ -143,7 +144,7 @@ def imu_values(msg: Imu) -> tuple[np.ndarray, np.ndarray]:
 def odometry(stamp_ns_: int, position_m: Sequence[float], quaternion_xyzw: Sequence[float],
              linear_velocity_mps: Sequence[float], angular_velocity_radps: Sequence[float],
              pose_cov: np.ndarray | None = None, twist_cov: np.ndarray | None = None,
-             frame_id: str = 'tracker', child_frame_id: str = 'smr',
+             frame_id: str = TRACKER_FRAME, child_frame_id: str = SMR_FRAME,
              out: Odometry | None = None) -> Odometry:
     """``nav_msgs/Odometry``; covariances are 6×6 (x, y, z, rot x, rot y, rot z)."""
     msg = Odometry() if out is None else out

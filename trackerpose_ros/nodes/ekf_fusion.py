@@ -36,6 +36,7 @@ from trackerpose_ros.core.ekf import EkfParams
 from trackerpose_ros.core.fusion_history import SENSORS
 from trackerpose_ros.core.kinematics import RobotParams
 from trackerpose_ros.core.tracker_status import SampleStatus
+from trackerpose_ros.graph import TRACKER_FRAME
 from trackerpose_ros.nodes.convert import (
     finite,
     imu_values,
@@ -57,7 +58,6 @@ from trackerpose_ros.sim.fusion_stage import (
 )
 
 JOINT_NAMES = tuple(f'joint_{i}' for i in range(1, 7))
-TRACKER_FRAME = 'tracker'
 
 
 class EkfFusionNode(Node):

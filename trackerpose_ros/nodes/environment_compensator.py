@@ -30,6 +30,7 @@ from trackerpose_ros.core.compensation import (
     EnvironmentCompensator,
 )
 from trackerpose_ros.core.point_uncertainty import PointUncertaintyParams
+from trackerpose_ros.graph import TRACKER_FRAME
 from trackerpose_ros.nodes.convert import joint_values, point_stamped, set_stamp, stamp_ns
 from trackerpose_ros.nodes.diagnostics import OK, WARN, Diagnostics
 from trackerpose_ros.nodes.params import ParameterBinding, ParameterError, declare_dataclass
@@ -79,7 +80,7 @@ class EnvironmentCompensatorNode(Node):
         self.cov_publisher = self.create_publisher(PoseWithCovarianceStamped, '/tracker/point_cov',
                                                    STREAM_QOS)
         self.cov_msg = PoseWithCovarianceStamped()  # refilled per sample
-        self.cov_msg.header.frame_id = 'tracker'
+        self.cov_msg.header.frame_id = TRACKER_FRAME
         self.cov_msg.pose.pose.orientation.w = 1.0
         self.covariance = UNKNOWN_ORIENTATION.copy()
         self.create_subscription(JointState, '/tracker/spherical', self._on_spherical,
@@ -136,7 +137,7 @@ class EnvironmentCompensatorNode(Node):
         if not all(math.isfinite(v) for v in point):
             self.diagnostics.reject('spherical', f'compensation gave {point.tolist()}')
             return
-        self.publisher.publish(point_stamped(point, t_ns, 'tracker', out=self.msg))
+        self.publisher.publish(point_stamped(point, t_ns, TRACKER_FRAME, out=self.msg))
         self.covariance[:3, :3] = self.compensator.covariance(distance_m, azimuth_rad,
                                                               elevation_rad)
         msg = self.cov_msg

@@ -14,11 +14,13 @@ from collections import Counter
 from dataclasses import dataclass, field
 from typing import Any
 
+from trackerpose_ros.graph import SMR_FRAME, TRACKER_FRAME
+
 # topic: (header.frame_id, child_frame_id or None for types without one)
 EXPECTED_FRAMES: dict[str, tuple[str, str | None]] = {
-    '/rig/truth/odom': ('tracker', 'smr'),
-    '/tracker/point': ('tracker', None),
-    '/fusion/odom': ('tracker', 'smr'),
+    '/rig/truth/odom': (TRACKER_FRAME, SMR_FRAME),
+    '/tracker/point': (TRACKER_FRAME, None),
+    '/fusion/odom': (TRACKER_FRAME, SMR_FRAME),
 }
 DIAGNOSTICS_TOPIC = '/diagnostics'
 DIAGNOSTICS_TYPE = 'diagnostic_msgs/msg/DiagnosticArray'
