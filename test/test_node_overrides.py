@@ -19,14 +19,18 @@ NODE = [sys.executable, '-m', 'trackerpose_ros.nodes.fpga_centroid', '--ros-args
 STARTED = 'lock threshold'  # the node's start-up INFO line
 
 
-def run(ros_args: list[str], timeout_s: float = 30.0) -> tuple[int, str]:
-    """Start the node; stop it with SIGINT once it has started. ``(exit code, output)``."""
+def run(ros_args: list[str], timeout_s: float = 30.0,
+        ignore_sigint: bool = False) -> tuple[int, str]:
+    """Start the node (with SIGINT inherited as ignored if ``ignore_sigint``); stop it with
+    SIGINT once it has started. ``(exit code, output)``."""
     lease = DomainLease(range(100, 201))
     try:
         env = dict(os.environ, ROS_DOMAIN_ID=str(lease.domain_id),
                    ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST', PYTHONUNBUFFERED='1')
+        ignore = (lambda: signal.signal(signal.SIGINT, signal.SIG_IGN)) if ignore_sigint \
+            else None
         process = subprocess.Popen([*NODE, *ros_args], env=env, stdout=subprocess.PIPE,
-                                   stderr=subprocess.STDOUT, text=True)
+                                   stderr=subprocess.STDOUT, text=True, preexec_fn=ignore)
         lines = []
         deadline = time.monotonic() + timeout_s
         try:
@@ -37,9 +41,15 @@ def run(ros_args: list[str], timeout_s: float = 30.0) -> tuple[int, str]:
                     time.sleep(1.0)
                     if process.poll() is None:
                         process.send_signal(signal.SIGINT)
+                    break
                 if time.monotonic() > deadline:
                     break
-            code = process.wait(timeout=15)
+            try:
+                rest, _ = process.communicate(timeout=15)
+            except subprocess.TimeoutExpired:
+                pytest.fail(f'the node did not stop within 15 s of SIGINT:\n{"".join(lines)}')
+            lines.append(rest)
+            code = process.returncode
         finally:
             if process.poll() is None:
                 process.kill()
@@ -77,3 +87,10 @@ def test_wildcard_sections_and_other_nodes_parameters_are_not_this_nodes_busines
     code, output = run(['--params-file', path, '-p', 'mirror_controller:no_such:=1'])
     assert code == 0, output
     assert 'lock threshold 0.1' in output and 'unknown parameter' not in output
+
+
+def test_a_node_started_with_sigint_ignored_still_stops_on_sigint():
+    """A script's ``node &`` starts it with SIGINT ignored (no job control); like an rclpy node
+    it must still stop on ``kill -INT``, and cleanly (exit 0)."""
+    code, output = run([], ignore_sigint=True)
+    assert code == 0, output

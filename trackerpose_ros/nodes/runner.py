@@ -36,11 +36,14 @@ class StopRequest:
         self.requested = False
 
     def install(self) -> None:
-        """Handle SIGINT and SIGTERM, except one this process inherited as ignored (like
-        Python's own SIGINT handling: a background job started without job control)."""
+        """Handle SIGINT and SIGTERM, also one this process inherited as ignored.
+
+        A shell without job control (a script's ``node &``) starts background jobs with SIGINT
+        ignored; rclpy's own handler stops a node on SIGINT regardless, so ``kill -INT`` must
+        stop ours too (Python alone would leave it ignored).
+        """
         for number in (signal.SIGINT, signal.SIGTERM):
-            if signal.getsignal(number) is not signal.SIG_IGN:
-                signal.signal(number, self._request)
+            signal.signal(number, self._request)
 
     def _request(self, number: int, _frame: object) -> None:
         self.requested = True
