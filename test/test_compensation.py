@@ -8,7 +8,12 @@ from scipy.spatial.transform import Rotation
 
 import trackerpose_ros.core.compensation as compensation
 from trackerpose_ros.calibration.files import load_calibration, save_calibration
-from trackerpose_ros.config import apply_scenario, default_config_path, load_rig_config
+from trackerpose_ros.config import (
+    apply_scenario,
+    apply_set,
+    default_config_path,
+    load_rig_config,
+)
 from trackerpose_ros.core.compensation import (
     Calibration,
     CompensatorParams,
@@ -23,6 +28,7 @@ from trackerpose_ros.core.environment import air_state
 from trackerpose_ros.core.error_models import ErrorParams, SystematicErrors
 from trackerpose_ros.core.refractive_index import (
     HENE_VACUUM_WAVELENGTH_M,
+    NOMINAL_GROUP_INDEX,
     NOMINAL_REFRACTIVE_INDEX,
     ciddor_group_index,
     ciddor_index,
@@ -54,17 +60,18 @@ def test_without_calibration_only_the_distance_changes_by_n0_over_ciddor(tempera
     assert (az, el) == pytest.approx(raw[1:], abs=1e-15)
 
 
-@pytest.mark.parametrize('params, index', [
-    (CompensatorParams(index_model='edlen'),
+@pytest.mark.parametrize('params, nominal, index', [
+    (CompensatorParams(index_model='edlen'), NOMINAL_REFRACTIVE_INDEX,
      lambda t, p, h: edlen_index(HENE_VACUUM_WAVELENGTH_M, t, p, h)),
-    (CompensatorParams(index_kind='group', nominal_refractive_index=1.00028),
+    # The group index goes with the group n0 (an ADM's raw distance), not the phase n0.
+    (CompensatorParams(index_kind='group', nominal_group_index=1.00028), 1.00028,
      lambda t, p, h: ciddor_group_index(HENE_VACUUM_WAVELENGTH_M, t, p, h, 450.0)),
 ])
-def test_edlen_and_the_group_index_are_selectable(params, index):
+def test_edlen_and_the_group_index_are_selectable(params, nominal, index):
     compensator = EnvironmentCompensator(params)
     with_air(compensator, 0.0, 25.0, 98e3, 0.3)
     assert compensator.distance_m(5.0) == pytest.approx(
-        5.0 * params.nominal_refractive_index / index(25.0, 98e3, 0.3), rel=1e-14)
+        5.0 * nominal / index(25.0, 98e3, 0.3), rel=1e-14)
 
 
 def test_group_index_needs_ciddor():
@@ -342,3 +349,39 @@ def test_with_a_reading_lag_a_point_uses_the_readings_stamped_that_long_before_i
     for stamp, temperature in expected.items():
         assert readings_first[stamp] == pytest.approx(
             8.0 * ciddor_factor(temperature, 101e3, 0.4), rel=1e-14), stamp
+
+
+def adm_radial_errors_m(index_kind, temperature_c):
+    """Radial errors |point| − |true SMR| [m] of an ``adm`` tracker's compensated points after
+    the first 0.2 s, and the mean distance [m] (default rig, every other error off)."""
+    config = apply_set(load_rig_config(default_config_path()),
+                       ['tracker_head.distance.mode=adm',
+                        f'all.environment.temperature_c={temperature_c}'])
+    recording = Recording()
+    stage = CompensatorStage(EnvironmentCompensator(CompensatorParams(index_kind=index_kind)),
+                             recording)
+    Rig(rig_params(config), stages=[stage]).run(0.6, recording=recording)
+    truth = dict(zip(recording.stamps('/rig/truth/odom').tolist(),
+                     recording.values('/rig/truth/odom'), strict=True))
+    stamps = recording.stamps('/tracker/point')
+    later = stamps >= stamps[0] + 0.2
+    points = recording.values('/tracker/point')[later]
+    true_m = np.linalg.norm([truth[s] for s in stamps[later].tolist()], axis=1)
+    return np.linalg.norm(points, axis=1) - true_m, float(true_m.mean())
+
+
+def test_an_adm_reads_the_group_path_and_the_group_index_compensates_it():
+    """An ADM times the modulation envelope: its raw distance is L·n_g/n0_g. With index_kind
+    group the points are unbiased in any air (before, at nominal air they were 29.7 µm short);
+    the phase index leaves L·((n_g/n0_g)·(n0/n) − 1) in warm air (Ciddor's two indices)."""
+    nominal, _ = adm_radial_errors_m('group', 20.0)
+    warm, distance_m = adm_radial_errors_m('group', 30.0)
+    # The same seed: the same ADM noise (σ 5.8 µm) in every run, only the bias differs.
+    assert abs(nominal.mean()) < 5 * nominal.std() / math.sqrt(nominal.size)
+    assert warm.mean() == pytest.approx(nominal.mean(), abs=2e-8)
+    phase_warm, _ = adm_radial_errors_m('phase', 30.0)
+    air = (30.0, 101325.0, 0.5, 450.0)
+    ratio = (ciddor_group_index(HENE_VACUUM_WAVELENGTH_M, *air) / NOMINAL_GROUP_INDEX
+             * NOMINAL_REFRACTIVE_INDEX / ciddor_index(HENE_VACUUM_WAVELENGTH_M, *air))
+    assert phase_warm.mean() - nominal.mean() == pytest.approx(distance_m * (ratio - 1.0),
+                                                               abs=5e-8)

@@ -88,21 +88,21 @@ def test_homing_ignores_the_beam_and_ends_valid_only_on_target():
 
 def test_ifm_reading_passes_unchanged_until_a_break():
     meter = DistanceMeter(DistanceModeParams(mode='ifm'), np.random.default_rng(0))
-    readings = [meter.update(k * 1e-3, True, 4.0 + 1e-6 * k, 4.0) for k in range(10)]
+    readings = [meter.update(k * 1e-3, True, 4.0 + 1e-6 * k, 4.0, 4.0) for k in range(10)]
     assert readings == [4.0 + 1e-6 * k for k in range(10)]
 
 
 def test_homed_ifm_reads_the_optical_distance_plus_the_count_since_homing():
     meter = DistanceMeter(DistanceModeParams(mode='ifm', homing_time_s=0.01),
                           np.random.default_rng(0))
-    assert math.isnan(meter.update(0.0, False, 4.0, 4.0))
-    assert math.isnan(meter.update(0.001, True, 4.0, 4.0))
+    assert math.isnan(meter.update(0.0, False, 4.0, 4.0, 4.0))
+    assert math.isnan(meter.update(0.001, True, 4.0, 4.0, 4.0))
     assert meter.request_homing(0.001)
-    assert math.isnan(meter.update(0.005, True, 4.0, 4.0))
+    assert math.isnan(meter.update(0.005, True, 4.0, 4.0, 4.0))
     # The count has drifted by 7 µm from the true optical distance while the beam was lost;
     # homing sets it on the home nest: the reading is the optical distance, then follows the count.
-    assert meter.update(0.011, True, 4.2 + 7e-6, 4.2) == pytest.approx(4.2, abs=1e-15)
-    assert meter.update(0.012, True, 4.2 + 7e-6 + 3e-6, 4.2) == pytest.approx(4.2 + 3e-6,
+    assert meter.update(0.011, True, 4.2 + 7e-6, 4.2, 4.2) == pytest.approx(4.2, abs=1e-15)
+    assert meter.update(0.012, True, 4.2 + 7e-6 + 3e-6, 4.2, 4.2) == pytest.approx(4.2 + 3e-6,
                                                                                 abs=1e-15)
 
 
@@ -116,7 +116,8 @@ def test_adm_readings_are_unbiased_with_half_the_mpe_as_sigma():
     p = DistanceModeParams(mode='adm')
     meter = DistanceMeter(p, np.random.default_rng(5))
     distance = 12.0
-    readings = np.array([meter.update(k * 1e-3, True, 0.0, distance) for k in range(20000)])
+    readings = np.array([meter.update(k * 1e-3, True, 0.0, distance, distance)
+                         for k in range(20000)])
     sigma = 0.5 * (10e-6 + 0.3e-6 * distance)
     np.testing.assert_allclose(readings.mean(), distance, rtol=0, atol=5 * sigma / np.sqrt(20000))
     np.testing.assert_allclose(readings.std(), sigma, rtol=0.03)
@@ -128,10 +129,10 @@ def test_ifm_set_by_adm_keeps_the_adm_error_as_an_offset_until_the_next_break():
     distance, offsets = 4.0, []
     for trial in range(4000):
         tau = trial * 1e-2
-        meter.update(tau, False, distance, distance)
-        first = meter.update(tau + 1e-3, True, distance, distance)
+        meter.update(tau, False, distance, distance, distance)
+        first = meter.update(tau + 1e-3, True, distance, distance, distance)
         # Afterwards the reading follows the IFM count with the same offset.
-        assert meter.update(tau + 2e-3, True, distance + 5e-6, distance) == \
+        assert meter.update(tau + 2e-3, True, distance + 5e-6, distance, distance) == \
             pytest.approx(first + 5e-6, abs=1e-12)
         offsets.append(first - distance)
     sigma = adm_sigma_m(p, distance)

@@ -159,7 +159,7 @@ def test_distance_is_valid_only_when_its_meter_says_so_and_exact_without_noise(
     for k, on in enumerate(beam):
         tau = k * 1e-3
         ifm = optical_m + 1e-4  # an IFM counting with an offset since it was last set
-        distance = meter.update(tau, on, ifm, optical_m)
+        distance = meter.update(tau, on, ifm, optical_m, optical_m)
         assert math.isnan(distance) == (meter.phase != DistancePhase.VALID)
         if not on:
             assert meter.phase == DistancePhase.LOST
@@ -183,8 +183,8 @@ def test_homing_takes_its_time_whatever_the_beam_does(mode, homing_s, beam_at_en
     assert meter.request_homing(0.0) == (mode != 'adm')
     if mode == 'adm':
         return
-    assert math.isnan(meter.update(0.5 * homing_s, False, 5.0, 5.0))
-    meter.update(homing_s, beam_at_end, 5.0, 5.0)
+    assert math.isnan(meter.update(0.5 * homing_s, False, 5.0, 5.0, 5.0))
+    meter.update(homing_s, beam_at_end, 5.0, 5.0, 5.0)
     assert meter.phase == (DistancePhase.VALID if beam_at_end else DistancePhase.LOST)
 
 

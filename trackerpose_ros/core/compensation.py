@@ -45,6 +45,7 @@ from trackerpose_ros.core.point_uncertainty import (
 from trackerpose_ros.core.quaternion import matrix_from_rotvec
 from trackerpose_ros.core.refractive_index import (
     HENE_VACUUM_WAVELENGTH_M,
+    NOMINAL_GROUP_INDEX,
     NOMINAL_REFRACTIVE_INDEX,
     VALID_PRESSURE_PA,
     VALID_RELATIVE_HUMIDITY,
@@ -81,6 +82,9 @@ class CompensatorParams:
     nominal_refractive_index: float = param(
         NOMINAL_REFRACTIVE_INDEX, 'index n0 the raw distance was computed with', '',
         low=1.0, high=1.001)
+    nominal_group_index: float = param(
+        NOMINAL_GROUP_INDEX, 'group index n0_g the raw distance was computed with (index_kind '
+        'group: an ADM)', '', low=1.0, high=1.001)
     index_model: str = param('ciddor', 'air index: ciddor (1996), edlen (Birch & Downs) or the '
                              'regression of the calibration file',
                              choices=('ciddor', 'edlen', 'regression'), read_only=True)
@@ -272,6 +276,7 @@ def index_factor(params: CompensatorParams, calibration: Calibration, temperatur
     elif params.index_kind == 'group':
         n = ciddor_group_index(wavelength, temperature_c, pressure_pa, relative_humidity,
                                params.co2_ppm)
+        return params.nominal_group_index / float(n), float(n)
     else:
         n = ciddor_index(wavelength, temperature_c, pressure_pa, relative_humidity,
                          params.co2_ppm)

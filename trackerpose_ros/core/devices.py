@@ -18,7 +18,7 @@ from trackerpose_ros.core.imu import ImuModel, ImuParams
 from trackerpose_ros.core.kinematics import flange_pose_tracker
 from trackerpose_ros.core.psd import PsdAdc, PsdParams
 from trackerpose_ros.core.reflectors import reflector
-from trackerpose_ros.core.refractive_index import ciddor_index
+from trackerpose_ros.core.refractive_index import ciddor_group_index, ciddor_index
 from trackerpose_ros.core.scenario import Scenario
 from trackerpose_ros.core.spherical import cartesian_to_spherical, lateral_offset_m
 from trackerpose_ros.core.tracker_head import (
@@ -55,7 +55,8 @@ class HeadSample(NamedTuple):
     currents_a: np.ndarray          # (2,)
     raw_distance_m: float           # interferometer, converted with the nominal index
     tau_s: float = 0.0              # scenario time of the trigger
-    optical_distance_m: float = math.nan   # L·n/n0 without noise: what the ADM measures
+    optical_distance_m: float = math.nan   # L·n/n0 without noise: where the ADM sets the IFM
+    group_distance_m: float = math.nan     # L·n_g/n0_g without noise: what an adm tracker reads
     visibility: VisibilityCheck = VISIBLE  # range, acceptance angle, tracking limits
     trigger_ok: bool = True         # the trigger kept the minimum sample interval
 
@@ -141,6 +142,7 @@ class TrackerDevice:
         # The refractive index of the last air state (Ciddor costs ~40 µs; the air changes
         # slowly or not at all, and an equal state gives the equal index).
         self._index_of: tuple[tuple[float, ...], float] | None = None
+        self._group_index_of: tuple[tuple[float, ...], float] | None = None
 
     def _smr_axis(self, tau_s: float, target_m: np.ndarray) -> np.ndarray:
         """Direction the SMR opening faces in ``tracker``, its orientation sampled every
@@ -179,6 +181,13 @@ class TrackerDevice:
             self._index_of = (key, float(ciddor_index(self.head_params.wavelength_vac_m, *key)))
         index = self._index_of[1]
         n0 = self.mode.nominal_refractive_index
+        group_distance_m = math.nan
+        if self.meter.params.mode == 'adm':
+            if self._group_index_of is None or self._group_index_of[0] != key:
+                self._group_index_of = (key, float(ciddor_group_index(
+                    self.head_params.wavelength_vac_m, *key)))
+            group_distance_m = (float(distance_m) * self._group_index_of[1]
+                                / self.mode.nominal_group_index)
         bias_rad = self.scenario.errors.encoder_bias_rad
         drift_m = 0.0
         if self.warmup_params.drifting:
@@ -192,8 +201,8 @@ class TrackerDevice:
         return HeadSample(self.head.true_angles_rad, encoder_rad,
                           self.head.speeds_radps, self.head.currents_a,
                           self.head.raw_distance_m(distance_m, index, n0) + drift_m,
-                          tau_s, float(distance_m) * index / n0 + drift_m, visibility,
-                          self._take(tau_s))
+                          tau_s, float(distance_m) * index / n0 + drift_m,
+                          group_distance_m + drift_m, visibility, self._take(tau_s))
 
     def read(self, sample: HeadSample, spot_xy_m: np.ndarray) -> TrackerReading:
         """Status, state and (for a good sample) the raw ``(distance_m, azimuth_rad,
@@ -202,7 +211,7 @@ class TrackerDevice:
         seen = not (math.isnan(spot_xy_m[0]) or math.isnan(spot_xy_m[1])) and visibility.on_target
         locked = seen and not visibility.speed_exceeded
         distance_m = self.meter.update(sample.tau_s, locked, sample.raw_distance_m,
-                                       sample.optical_distance_m)
+                                       sample.optical_distance_m, sample.group_distance_m)
         status = sample_status(sample.trigger_ok, seen, visibility.speed_exceeded,
                                visibility.speed_warning, not math.isnan(distance_m))
         state = tracker_state(sample.tau_s, self.status_params.warm_up_s, locked,

@@ -12,10 +12,14 @@ SpatialAnalyzer user manual, FARO tracker settings):
   reading, so the IFM carries that ADM reading's error until the next break or homing.
 
 The IFM reading comes from the head (``TrackerHead.raw_distance_m``: ``L·n/n0`` plus σ 1.2 µm,
-quantised); the meter adds the offset fixed when the IFM was last set. The ADM reads the same
-optical distance ``L·n/n0`` with white noise of σ = (a + b·L) / 2: the accuracy ±(a + b·L) of
+quantised); the meter adds the offset fixed when the IFM was last set. The ADM times the
+modulation envelope, so it reads the group optical distance ``L·n_g/n0_g`` (``n_g`` the group
+index, ``n0_g`` the nominal one; an ``adm`` tracker's raw distance is compensated with the group
+index), with white noise of σ = (a + b·L) / 2: the accuracy ±(a + b·L) of
 DESIGN.md's table (Leica AT500 manual, ISO 10360-10) is a maximum permissible error, and Leica's
-data sheets give typical values as half the MPE.
+data sheets give typical values as half the MPE. To set the IFM the tracker converts the ADM's
+reading to the IFM's scale ``L·n/n0`` with its air data (emulated as exact: the setting error is
+the ADM's noise).
 
 **Homing** (the documented procedure, :meth:`DistanceMeter.request_homing`): the operator takes
 the SMR to the tracker's home nest, whose distance is known, the tracker sets its IFM there, and
@@ -135,7 +139,7 @@ class DistanceMeter:
             0.0, adm_sigma_m(self.params, optical_distance_m))
 
     def update(self, tau_s: float, beam_on_target: bool, ifm_reading_m: float,
-               optical_distance_m: float) -> float:
+               optical_distance_m: float, group_distance_m: float) -> float:
         """The distance of the sample at ``tau_s`` [m], NaN while it is not valid.
 
         Parameters
@@ -147,7 +151,9 @@ class DistanceMeter:
         ifm_reading_m : float
             The IFM count converted to metres (noise and resolution included).
         optical_distance_m : float
-            The optical distance ``L·n/n0`` the ADM measures [m].
+            The optical distance ``L·n/n0`` on the IFM's scale [m] (where the IFM is set).
+        group_distance_m : float
+            The group optical distance ``L·n_g/n0_g`` an ``adm`` tracker reads [m].
         """
         before = self.state.phase
         self.state = next_state(self.state, self.params, tau_s, beam_on_target)
@@ -160,7 +166,7 @@ class DistanceMeter:
                 else self._adm_reading_m(optical_distance_m)
             self.ifm_offset_m = set_to - ifm_reading_m
         if self.params.mode == 'adm':
-            return self._adm_reading_m(optical_distance_m)
+            return self._adm_reading_m(group_distance_m)
         return ifm_reading_m + self.ifm_offset_m
 
     def request_homing(self, tau_s: float) -> bool:

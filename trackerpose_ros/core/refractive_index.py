@@ -189,3 +189,6 @@ def within_validity(temperature_c: np.ndarray, pressure_pa: np.ndarray,
 # CONTRACT.md "Refractive index": the index the raw distance assumes.
 NOMINAL_REFRACTIVE_INDEX = float(ciddor_index(HENE_VACUUM_WAVELENGTH_M, 20.0, 101325.0, 0.5,
                                               450.0))
+# The group index an ADM's raw distance assumes: the same nominal air (CONTRACT.md).
+NOMINAL_GROUP_INDEX = float(ciddor_group_index(HENE_VACUUM_WAVELENGTH_M, 20.0, 101325.0, 0.5,
+                                               450.0))

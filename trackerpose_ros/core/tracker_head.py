@@ -26,7 +26,11 @@ from trackerpose_ros.core import motor
 from trackerpose_ros.core.motor import MotorParams
 from trackerpose_ros.core.params import check_shape, param, validate
 from trackerpose_ros.core.randomness import NormalStream
-from trackerpose_ros.core.refractive_index import HENE_VACUUM_WAVELENGTH_M, NOMINAL_REFRACTIVE_INDEX
+from trackerpose_ros.core.refractive_index import (
+    HENE_VACUUM_WAVELENGTH_M,
+    NOMINAL_GROUP_INDEX,
+    NOMINAL_REFRACTIVE_INDEX,
+)
 from trackerpose_ros.core.spherical import direction_from_offset
 
 ARCSEC_RAD = np.pi / (180.0 * 3600.0)
@@ -265,6 +269,11 @@ class TrackerModeParams:
                                choices=('ideal', 'closed_loop'), read_only=True)
     nominal_refractive_index: float = param(
         NOMINAL_REFRACTIVE_INDEX, 'index n0 the interferometer assumes for the raw distance', '',
+        low=1.0, high=1.001)
+    # An ADM times the modulation envelope, which travels at the group velocity: its raw
+    # distance is L·n_g/n0_g (distance.mode adm; the compensator's index_kind group undoes it).
+    nominal_group_index: float = param(
+        NOMINAL_GROUP_INDEX, 'group index n0_g the ADM assumes for the raw distance', '',
         low=1.0, high=1.001)
     # Lockstep runs: the command for trigger k (stamped t_k) drives the motors over
     # [t_k, t_k+1], so trigger k+1 waits for it (closed_loop only).

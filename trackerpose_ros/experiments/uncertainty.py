@@ -41,7 +41,9 @@ from trackerpose_ros.core.point_uncertainty import PointUncertaintyParams, facto
 from trackerpose_ros.core.randomness import block_rng
 from trackerpose_ros.core.refractive_index import (
     HENE_VACUUM_WAVELENGTH_M,
+    NOMINAL_GROUP_INDEX,
     NOMINAL_REFRACTIVE_INDEX,
+    ciddor_group_index,
     ciddor_index,
 )
 from trackerpose_ros.core.spherical import beam_basis, cartesian_to_spherical
@@ -92,10 +94,15 @@ def draw_points(seed: int, case: str, index: int, point_m: np.ndarray, draws: in
                        np.array([azimuth_rad, elevation_rad]))
     meter = DistanceMeter(distance_params, block_rng(seed, f'{name}.distance'))
     sensors = EnvironmentSensors(sensor_params, block_rng(seed, f'{name}.environment'))
-    compensator = EnvironmentCompensator(CompensatorParams(), uncertainty=uncertainty)
-    index_true = float(ciddor_index(HENE_VACUUM_WAVELENGTH_M, AIR.temperature_c, AIR.pressure_pa,
-                                    AIR.relative_humidity, AIR.co2_ppm))
+    # An ADM reads the group path (core.distance_modes): compensated with the group index.
+    kind = 'group' if distance_params.mode == 'adm' else 'phase'
+    compensator = EnvironmentCompensator(CompensatorParams(index_kind=kind),
+                                         uncertainty=uncertainty)
+    air = (AIR.temperature_c, AIR.pressure_pa, AIR.relative_humidity, AIR.co2_ppm)
+    index_true = float(ciddor_index(HENE_VACUUM_WAVELENGTH_M, *air))
     optical_m = distance_m * index_true / NOMINAL_REFRACTIVE_INDEX
+    group_m = distance_m * float(ciddor_group_index(HENE_VACUUM_WAVELENGTH_M, *air)) \
+        / NOMINAL_GROUP_INDEX
     out = np.empty((draws, 3))
     covariance = None
     for k in range(draws):
@@ -105,7 +112,7 @@ def draw_points(seed: int, case: str, index: int, point_m: np.ndarray, draws: in
                                    strict=True):
             compensator.set_reading(quantity, stamp_s, value)
         ifm_m = head.raw_distance_m(distance_m, index_true, NOMINAL_REFRACTIVE_INDEX)
-        raw_m = meter.update(stamp_s, True, ifm_m, optical_m)
+        raw_m = meter.update(stamp_s, True, ifm_m, optical_m, group_m)
         sample = spherical_measurement(head.encoder_angles_rad(), np.zeros(2), raw_m,
                                        head_params.receiver_gain)
         out[k] = compensator.compensate(stamp_s, *sample)
