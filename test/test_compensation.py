@@ -26,6 +26,7 @@ from trackerpose_ros.core.compensation import (
 )
 from trackerpose_ros.core.environment import air_state
 from trackerpose_ros.core.error_models import ErrorParams, SystematicErrors
+from trackerpose_ros.core.point_uncertainty import PointUncertaintyParams
 from trackerpose_ros.core.refractive_index import (
     HENE_VACUUM_WAVELENGTH_M,
     NOMINAL_GROUP_INDEX,
@@ -314,11 +315,17 @@ def test_the_runner_stage_records_the_covariance_with_each_point():
     np.testing.assert_array_equal(recording.stamps('/tracker/point_cov'),
                                   recording.stamps('/tracker/point'))
     head = params.head
-    for (length, az, el), cov in zip(recording.values('/tracker/spherical'),
-                                     recording.values('/tracker/point_cov'), strict=True):
+    first_reading_s = recording.stamps('/env')[0]
+    for stamp, (length, az, el), cov in zip(recording.stamps('/tracker/spherical'),
+                                            recording.values('/tracker/spherical'),
+                                            recording.values('/tracker/point_cov'), strict=True):
         b, h, v = beam_basis(az, el)
-        # Ranging along the beam (the index term of the rig's sensors adds < 1 %), angles across.
-        assert b @ cov @ b == pytest.approx(head.distance_noise_m ** 2, rel=0.02)
+        if stamp <= first_reading_s:
+            # The readings of trigger 0 arrive after its sample: the manual air, its σ.
+            assert b @ cov @ b == pytest.approx(manual_air_variance_m2(length), rel=0.02)
+        else:
+            # Ranging along the beam (the index term of the rig's sensors adds < 1 %).
+            assert b @ cov @ b == pytest.approx(head.distance_noise_m ** 2, rel=0.02)
         assert h @ cov @ h == pytest.approx((length * math.cos(el)
                                              * head.encoder_noise_azimuth_rad) ** 2, rel=0.02)
         assert v @ cov @ v == pytest.approx((length * head.encoder_noise_elevation_rad) ** 2,
@@ -385,3 +392,38 @@ def test_an_adm_reads_the_group_path_and_the_group_index_compensates_it():
              * NOMINAL_REFRACTIVE_INDEX / ciddor_index(HENE_VACUUM_WAVELENGTH_M, *air))
     assert phase_warm.mean() - nominal.mean() == pytest.approx(distance_m * (ratio - 1.0),
                                                                abs=5e-8)
+
+
+def manual_air_variance_m2(distance_m):
+    """Radial variance [m²] of a point on the manual air (20 °C, 101 325 Pa, 50 %): ranging plus
+    the manual values' σ (3 K, 1 kPa, 0.2) through n0/n, by central differences of Ciddor."""
+    air, sigmas = np.array([20.0, 101325.0, 0.5]), np.array([3.0, 1000.0, 0.2])
+    variance = PointUncertaintyParams().ifm_sigma_m ** 2
+    for i, sigma in enumerate(sigmas):
+        step = np.zeros(3)
+        step[i] = 1e-3 * sigma
+        factors = [NOMINAL_REFRACTIVE_INDEX / ciddor_index(HENE_VACUUM_WAVELENGTH_M, *(air + d),
+                                                           450.0) for d in (step, -step)]
+        variance += (distance_m * (factors[0] - factors[1]) / (2 * step[i]) * sigma) ** 2
+    return variance
+
+
+@pytest.mark.parametrize('monitor', ['read_and_update', 'not_connected'])
+def test_a_point_on_the_manual_air_carries_the_manual_values_uncertainty(monitor):
+    """Until a quantity is read (always, with no weather station), the index comes from the
+    manual value, known to ~3 K / 1 kPa / 0.2: 16 µm along the beam at 4 m, not the sensors'
+    1.2 µm (the lockstep rig's first 100 ms in 30 °C air were 35 µm off with σ 1.2 µm)."""
+    compensator = EnvironmentCompensator(CompensatorParams(weather_monitor=monitor))
+    raw = (4.0, 0.3, 0.1)
+    b, _, _ = beam_basis(raw[1], raw[2])
+    compensator.compensate(0.0, *raw)
+    radial = b @ compensator.covariance(*raw) @ b
+    assert radial == pytest.approx(manual_air_variance_m2(4.0), rel=0.01)
+    assert math.sqrt(radial) > 10e-6
+    with_air(compensator, 0.0, 20.0, 101325.0, 0.5)
+    compensator.compensate(0.001, *raw)
+    radial = b @ compensator.covariance(*raw) @ b
+    if monitor == 'not_connected':
+        assert radial == pytest.approx(manual_air_variance_m2(4.0), rel=0.01)
+    else:
+        assert math.sqrt(radial) < 1.3e-6  # the readings' σ: ranging dominates

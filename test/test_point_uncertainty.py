@@ -72,7 +72,9 @@ def test_the_covariance_matches_the_sample_covariance_of_the_exact_transform():
     uncertainty = PointUncertaintyParams(distance_mode='ifm', ifm_sigma_m=SIGMAS[0],
                                          azimuth_sigma_rad=SIGMAS[1],
                                          elevation_sigma_rad=SIGMAS[2], temperature_sigma_c=0.0,
-                                         pressure_sigma_pa=0.0, humidity_sigma=0.0)
+                                         pressure_sigma_pa=0.0, humidity_sigma=0.0,
+                                         manual_temperature_sigma_c=0.0,
+                                         manual_pressure_sigma_pa=0.0, manual_humidity_sigma=0.0)
     compensator = EnvironmentCompensator(CompensatorParams(), uncertainty=uncertainty)
     propagated = compensator.covariance(*mean)  # nominal air: factor 1
     sample = np.cov(points.T)

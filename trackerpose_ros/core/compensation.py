@@ -395,6 +395,8 @@ class EnvironmentCompensator:
             self._apply_reading(quantity, taken_s, value)
 
     def _apply_reading(self, quantity: str, stamp_s: float, value: float) -> None:
+        if self.reading_stamps_s[quantity] is None:
+            self._sigma_factor = None  # no longer the manual value's uncertainty
         self.reading_stamps_s[quantity] = stamp_s
         if value != self.readings[quantity]:
             self.readings[quantity] = value
@@ -481,7 +483,7 @@ class EnvironmentCompensator:
             gradient = factor_gradient(
                 lambda t, p, h: index_factor(self._params, self.calibration, t, p, h)[0], air)
             deviation = 0.0 if self._read is None else self._read[1] - factor
-            self._sigma_factor = factor_sigma(u, gradient, deviation)
+            self._sigma_factor = factor_sigma(u, gradient, deviation, self._manual_air())
         covariance = point_covariance(self.distance_m(distance_m), azimuth_rad,
                                       elevation_rad - self._elevation_bias_rad,
                                       distance_sigma_m(u, distance_m, factor, self._sigma_factor),
@@ -489,6 +491,13 @@ class EnvironmentCompensator:
         if self._rotation is not None:
             covariance = self._rotation @ covariance @ self._rotation.T
         return covariance
+
+    def _manual_air(self) -> tuple[bool, ...]:
+        """Which of temperature, pressure and humidity are known only as the manual values: all
+        with ``not_connected``, else those without a reading yet (``read_only`` applies the
+        manual values but knows the readings: their difference is the factor's deviation)."""
+        unread = self._params.weather_monitor == 'not_connected'
+        return tuple(unread or self.reading_stamps_s[q] is None for q in AIR)
 
     def compensate(self, stamp_s: float, distance_m: float, azimuth_rad: float,
                    elevation_rad: float) -> np.ndarray:

@@ -96,6 +96,19 @@ class PointUncertaintyParams:
     humidity_sigma: float = param(
         _quadrature(_SENSORS['relative_humidity_noise'], _SENSORS['relative_humidity_resolution']),
         'relative humidity standard uncertainty (fraction)', '', low=0.0, high=1.0)
+    # A quantity with no reading (none received yet, or weather_monitor not read_and_update)
+    # is the compensator's manual value: a workshop's nominal air, not measured. 3 K covers a
+    # 15–25 °C hall at 2σ (ISO 1 reference 20 °C), 1 kPa the weather's ±2 kPa at a site whose
+    # mean is entered, 0.2 a 10–90 % humidity range.
+    manual_temperature_sigma_c: float = param(
+        3.0, 'temperature standard uncertainty of the manual value (no reading)', 'degC',
+        low=0.0, high=50.0)
+    manual_pressure_sigma_pa: float = param(
+        1000.0, 'pressure standard uncertainty of the manual value (no reading)', 'Pa',
+        low=0.0, high=5e4)
+    manual_humidity_sigma: float = param(
+        0.2, 'relative humidity standard uncertainty of the manual value (no reading)', '',
+        low=0.0, high=1.0)
 
     def __post_init__(self) -> None:
         validate(self)
@@ -124,11 +137,15 @@ def factor_gradient(factor: Callable[[float, float, float], float],
 
 
 def factor_sigma(params: PointUncertaintyParams, gradient: np.ndarray,
-                 deviation: float = 0.0) -> float:
+                 deviation: float = 0.0, manual: tuple[bool, ...] = (False,) * 3) -> float:
     """Standard uncertainty of the distance factor: the readings' uncertainties through
-    ``gradient`` (:func:`factor_gradient`), plus a known ``deviation`` of the applied factor."""
-    sigmas = np.array([params.temperature_sigma_c, params.pressure_sigma_pa,
-                       params.humidity_sigma])
+    ``gradient`` (:func:`factor_gradient`), plus a known ``deviation`` of the applied factor.
+    ``manual`` says which of temperature, pressure and humidity are the manual values (their
+    ``manual_*_sigma`` apply instead)."""
+    read = (params.temperature_sigma_c, params.pressure_sigma_pa, params.humidity_sigma)
+    unread = (params.manual_temperature_sigma_c, params.manual_pressure_sigma_pa,
+              params.manual_humidity_sigma)
+    sigmas = np.array([u if m else r for r, u, m in zip(read, unread, manual, strict=True)])
     return float(math.sqrt(float(np.sum((np.asarray(gradient) * sigmas) ** 2)) + deviation ** 2))
 
 
