@@ -18,7 +18,8 @@ import pytest
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import PointStamped, PoseWithCovarianceStamped
-from rcl_interfaces.msg import Log
+from rcl_interfaces.msg import Log, Parameter, ParameterType, ParameterValue
+from rcl_interfaces.srv import SetParameters
 from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
@@ -287,3 +288,33 @@ def test_each_point_comes_with_its_covariance_on_point_cov(client):
     status = client.latest_status(lambda s: 'weather_monitor' in values(s), 3.0,
                                   'the weather monitor mode on diagnostics')
     assert values(status)['weather_monitor'] == 'read_and_update'
+
+
+def set_weather_monitor(client, mode: str) -> None:
+    """SetParameters ``weather_monitor`` on the node over its service."""
+    service = client.node.create_client(SetParameters, f'/{NAME}/set_parameters')
+    client.until(service.service_is_ready, 10.0, 'the set_parameters service')
+    future = service.call_async(SetParameters.Request(parameters=[Parameter(
+        name='weather_monitor', value=ParameterValue(type=ParameterType.PARAMETER_STRING,
+                                                     string_value=mode))]))
+    client.until(future.done, 10.0, f'weather_monitor := {mode}')
+    assert future.result().results[0].successful
+
+
+def test_read_only_says_the_readings_are_not_applied_and_warns_of_the_gap(client):
+    """read_only keeps the manual air: a status that said 'compensating with fresh readings'
+    hid a 9 ppm gap (35 µm at 3.7 m) in 30 °C air. Gap expected from Ciddor."""
+    set_weather_monitor(client, 'read_only')
+    try:
+        client.send_air(30.0, 101325.0, 0.5)
+        gap = (ciddor_index(HENE_VACUUM_WAVELENGTH_M, 30.0, 101325.0, 0.5, 450.0)
+               / NOMINAL_REFRACTIVE_INDEX - 1.0) * 1e6
+        client.sample_until(lambda p: True, 5.0, 'a point')
+        status = client.latest_status(lambda s: f'{gap:+.2f} ppm' in s.message, 5.0,
+                                      f'a read_only status with the {gap:+.2f} ppm gap')
+        assert status.level == DiagnosticStatus.WARN and 'not applied' in status.message
+        point = client.sample_until(lambda p: True, 5.0, 'a point on the manual air')
+        assert ratio_and_direction(point)[0] == pytest.approx(1.0, abs=1e-15)
+    finally:
+        set_weather_monitor(client, 'read_and_update')
+        client.send_air(20.0, 101325.0, 0.5)

@@ -49,6 +49,10 @@ READINGS = (('temperature', '/env/temperature', Temperature, 'temperature'),
 UNKNOWN_ORIENTATION = np.diag([0.0, 0.0, 0.0, -1.0, -1.0, -1.0])
 
 
+# A read_only monitor's manual air this far off the readings' index costs ≥ 1 µm per metre.
+READ_ONLY_WARN_PPM = 1.0
+
+
 class EnvironmentCompensatorNode(Node):
     def __init__(self) -> None:
         super().__init__('environment_compensator')
@@ -75,6 +79,7 @@ class EnvironmentCompensatorNode(Node):
                     if getattr(calibration, n) is not None]
         self.diagnostics.set('calibration', ', '.join(sections) or 'none')
         self.state: dict[str, str] | None = None
+        self.read_only_gap: str | None = None  # reported gap (read_only, readings fresh)
         self.publisher = self.create_publisher(PointStamped, '/tracker/point', STREAM_QOS)
         self.msg = PointStamped()  # refilled per sample
         self.cov_publisher = self.create_publisher(PoseWithCovarianceStamped, '/tracker/point_cov',
@@ -100,6 +105,8 @@ class EnvironmentCompensatorNode(Node):
         self.compensator.params = params
         self.diagnostics.set('weather_monitor', params.weather_monitor)
         self._report_index()
+        if self.state is not None:
+            self._report(self.state)  # the same readings, perhaps another weather monitor
 
     def _on_uncertainty(self, uncertainty: PointUncertaintyParams) -> None:
         self.compensator.uncertainty = uncertainty
@@ -148,12 +155,22 @@ class EnvironmentCompensatorNode(Node):
         self.cov_publisher.publish(msg)
         self.diagnostics.count('points')
         state = self.compensator.environment_state(t_ns * 1e-9)
-        if state != self.state:
+        if state != self.state or (not state and self._read_only_gap() != self.read_only_gap):
             self._report(state)
+
+    def _read_only_gap(self) -> str | None:
+        """The readings' index against the applied manual one [ppm, text], ``read_only`` only."""
+        if self.compensator.params.weather_monitor != 'read_only':
+            return None
+        return f'{(self.compensator.reading_index / self.compensator.index - 1.0) * 1e6:+.2f}'
 
     def _report(self, state: dict[str, str]) -> None:
         starting = self.state is None
         self.state = state
+        self.read_only_gap = self._read_only_gap()
+        if not state and self.read_only_gap is not None:
+            self._report_read_only(self.read_only_gap)
+            return
         if not state:
             self.diagnostics.status(OK, 'compensating with fresh readings')
             self.get_logger().info('environment readings: all fresh, compensating with them')
@@ -168,6 +185,19 @@ class EnvironmentCompensatorNode(Node):
                                    'manual values until they arrive')
             return
         self.get_logger().warning(f'environment readings: {text}')
+
+
+    def _report_read_only(self, gap_ppm: str) -> None:
+        """Fresh readings that ``read_only`` does not apply: the gap between the readings' index
+        and the applied manual one (WARN above :data:`READ_ONLY_WARN_PPM`)."""
+        text = (f'readings fresh but not applied (weather_monitor read_only): the manual air '
+                f'is in use, the readings\' index differs by {gap_ppm} ppm')
+        if abs(float(gap_ppm)) > READ_ONLY_WARN_PPM:
+            self.diagnostics.status(WARN, text)
+            self.get_logger().warning(f'environment readings: {text}')
+        else:
+            self.diagnostics.status(OK, text)
+            self.get_logger().info(f'environment readings: {text}')
 
 
 main = main_for(EnvironmentCompensatorNode, 'environment_compensator')
