@@ -270,3 +270,58 @@ def test_a_bad_parameter_is_located_in_the_input_that_set_it_last(tmp_path):
     # Two values fine alone but not together: the input that set one of them last.
     assert located(good, 'group') == f'{scenario}: environment_compensator.index_kind = group ' \
         "needs index_model = ciddor, got 'edlen'"
+
+
+def config_check(tmp_path, *files):
+    return subprocess.run([sys.executable, '-m', 'trackerpose_ros.cli', 'config', 'check',
+                           *map(str, files)], capture_output=True, text=True, timeout=60,
+                          cwd=tmp_path)
+
+
+def test_config_check_refuses_what_the_rig_would_refuse_before_it_starts(tmp_path):
+    """It said 'ok' to a misspelt node section, a file of no sections and a config whose
+    calibration file the compensator then refused; each is named as the rig names it."""
+    bad_calibration = write(tmp_path / 'cal.yaml', 'trackerpose_calibration:\n'
+                            '  sphere: {offset_m: 0.03, uncertainty_m: 1.0e-6, placements: 4}\n')
+    cases = {
+        write(tmp_path / 'typo.yaml', 'environment_compensater:\n  ros__parameters: {}\n'):
+            "section 'environment_compensater' is not a rig node and has no command; did you "
+            "mean environment_compensator?",
+        write(tmp_path / 'scalar.yaml', 'foo: 1\n'): "section 'foo' must be a mapping",
+        write(tmp_path / 'empty.yaml', '# nothing\n'): 'no sections',
+        write(tmp_path / 'uses.yaml', 'environment_compensator:\n  ros__parameters: '
+              '{calibration_file: cal.yaml}\n'):
+            'parameter environment_compensator.calibration_file: cal.yaml: sphere.offset_m [m] '
+            '= 0.03 is outside the allowed range',
+        write(tmp_path / 'regression.yaml', 'environment_compensator:\n  ros__parameters: '
+              '{index_model: regression}\n'):
+            'parameter environment_compensator.index_model = regression needs a calibration '
+            'file with an index section',
+        bad_calibration: 'sphere.offset_m [m] = 0.03 is outside the allowed range',
+    }
+    for path, message in cases.items():
+        result = config_check(tmp_path, path)
+        assert result.returncode == 1, (path, result.stdout)
+        assert result.stdout.startswith(f'{path}: ') and message in result.stdout, result.stdout
+    own = write(tmp_path / 'own.yaml', 'my_fusion:\n  command: python my_fusion.py\n'
+                '  ros__parameters: {}\n')
+    good = write(tmp_path / 'good.yaml', 'trackerpose_calibration:\n'
+                 '  sphere: {offset_m: 3.0e-5, uncertainty_m: 1.0e-6, placements: 4}\n')
+    result = config_check(tmp_path, cfg.default_config_path(), own, good)
+    assert result.returncode == 0, result.stdout
+    assert result.stdout.splitlines()[-1] == f'{good}: ok (calibration file)'
+
+
+def test_the_regression_index_without_its_calibration_is_refused_before_any_node_starts(
+        tmp_path):
+    result = rig_dry_run(tmp_path, '--set', 'environment_compensator.index_model=regression')
+    assert result.returncode == 2
+    assert 'environment_compensator.index_model = regression needs a calibration file with an ' \
+        'index section' in result.stderr
+
+
+def test_a_misspelt_set_parameter_gets_the_closest_declared_names(tmp_path):
+    for item, hint in (('environment_compensator.co2ppm=400', 'co2ppm (did you mean co2_ppm?)'),
+                       ('mirror_controller.pid.kp=4', 'pid.kp (did you mean pid.kp_v_per_rad?)')):
+        result = rig_dry_run(tmp_path, '--set', item)
+        assert result.returncode == 2 and hint in result.stderr, result.stderr

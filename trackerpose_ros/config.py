@@ -178,12 +178,17 @@ def _normalise(data: Any, source: str) -> dict[str, dict[str, Any]]:
     return out
 
 
+def parse_sections(data: Any, source: str) -> dict[str, dict[str, Any]]:
+    """The sections of a parsed params file (``ValueError`` naming ``source`` for a bad one)."""
+    return deep_merge({}, _normalise(data, source))
+
+
 def load_rig_config(path: str | Path) -> dict[str, dict[str, Any]]:
     """Read a rig config (ROS 2 params-file format) into the in-memory form; ``ValueError``
     naming the file if it has no node section."""
     path = Path(path)
     data = read_yaml_file(path, 'rig config', unreadable=FileNotFoundError)
-    config = deep_merge({}, _normalise(data, str(path)))
+    config = parse_sections(data, str(path))
     if not node_names(config):
         raise ValueError(f'{path}: the rig config has no node sections (a node is part of the '
                          f'rig iff it has a section; {SHARED} alone starts nothing)')

@@ -5,17 +5,42 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from trackerpose_ros.config import read_yaml_file
-from trackerpose_ros.schema import check_config, render_defaults
+from trackerpose_ros.config import parse_sections, read_yaml_file
+from trackerpose_ros.schema import (
+    check_calibration_file,
+    check_config,
+    check_sections,
+    render_defaults,
+)
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     sub = parser.add_subparsers(dest='action', required=True)
     sub.add_parser('defaults', help='print every parameter of every node with its default, unit '
                    'and description (a complete params file)')
-    check = sub.add_parser('check', help='validate rig configs or scenarios: unknown keys and '
-                           'bad values are named')
+    check = sub.add_parser('check', help='validate rig configs, scenarios or calibration files '
+                           'as the rig does before it starts: unknown sections and keys, bad '
+                           'values and the calibration file a config names')
     check.add_argument('files', nargs='+', type=Path)
+
+
+def check_file(path: Path) -> str:
+    """``'ok'`` or what is wrong with the config, scenario or calibration file at ``path``
+    (``ValueError`` naming the file for one that cannot be read)."""
+    data = read_yaml_file(path, 'config') or {}
+    from trackerpose_ros.calibration.files import ROOT, load_calibration
+
+    if isinstance(data, dict) and ROOT in data:
+        load_calibration(path)
+        return 'ok (calibration file)'
+    sections = parse_sections(data, str(path))
+    if not sections:
+        raise ValueError(f'{path}: no sections: neither a rig config or scenario (node sections, '
+                         f'/**) nor a calibration file ({ROOT}:)')
+    check_sections(sections)
+    check_config(data)
+    check_calibration_file(sections)
+    return 'ok'
 
 
 def run(args: argparse.Namespace) -> int:
@@ -25,16 +50,9 @@ def run(args: argparse.Namespace) -> int:
     failed = 0
     for path in args.files:
         try:
-            config = read_yaml_file(path, 'config') or {}
-        except ValueError as exc:  # names the file (and the line of a YAML error) itself
-            print(exc)
-            failed += 1
-            continue
-        try:
-            check_config(config)
+            print(f'{path}: {check_file(path)}')
         except ValueError as exc:
-            print(f'{path}: {exc}')
+            text = str(exc)
+            print(text if text.startswith(str(path)) else f'{path}: {text}')
             failed += 1
-        else:
-            print(f'{path}: ok')
     return 1 if failed else 0

@@ -59,7 +59,6 @@ from trackerpose_ros.text_table import text_table
 from trackerpose_ros.wiring import node_role, set_param, wire_trigger_clock
 
 BAG_RECORDER = 'bag_recorder'
-COMPENSATOR = 'environment_compensator'
 TRIGGER_TOPIC = '/rig/trigger'
 DISCOVERY_RANGES = ('localhost', 'subnet', 'off', 'system_default')
 _PR_SET_PDEATHSIG = 1
@@ -306,12 +305,15 @@ def plan_rig(config: Mapping[str, Any], run_dir: str | Path, *,
                          & set(config.get(cfg.SHARED, {})))
     if shared_keys:
         raise ValueError(f'section /**: {", ".join(shared_keys)} may only be set per node')
-    from trackerpose_ros.schema import check_config  # imports every block: only when planning
+    # schema imports every block: only when planning.
+    from trackerpose_ros.schema import check_calibration_file, check_config
 
     own_sections = {n: s for n, s in config.items()
                     if n in local and n not in commands and 'command' not in s}
-    check_config({n: s for n, s in config.items() if n == cfg.SHARED or n in own_sections})
-    _check_files(own_sections, record_dir)
+    own_config = {n: s for n, s in config.items() if n == cfg.SHARED or n in own_sections}
+    check_config(own_config)
+    _check_record_dir(record_dir)
+    check_calibration_file(own_config)
     run_dir = Path(run_dir).resolve()
     params_file = cfg.write_params_file(config, run_dir / 'params.yaml')
     own = [n for n in local if n not in commands and config[n].get('command') is None]
@@ -335,20 +337,11 @@ def plan_rig(config: Mapping[str, Any], run_dir: str | Path, *,
     return RigPlan(config, tuple(launches), tuple(remote), run_dir, params_file)
 
 
-def _check_files(sections: Mapping[str, Mapping[str, Any]], record_dir: str | Path | None) -> None:
-    """What a node would only find out after every node has started: a ``--record`` folder that
-    exists already (a bag folder must be new) and a calibration file that cannot be read
-    (``ValueError`` naming the option or the parameter)."""
+def _check_record_dir(record_dir: str | Path | None) -> None:
+    """What the recorder would only find out after every node has started: a ``--record``
+    folder that exists already (a bag folder must be new)."""
     if record_dir is not None and Path(record_dir).exists():
         raise ValueError(f'--record {record_dir}: already exists; a bag folder must be new')
-    path = ((sections.get(COMPENSATOR) or {}).get(cfg.PARAMS) or {}).get('calibration_file')
-    if path:
-        from trackerpose_ros.calibration.files import load_calibration
-
-        try:
-            load_calibration(path)
-        except ValueError as exc:
-            raise ValueError(f'parameter {COMPENSATOR}.calibration_file: {exc}') from None
 
 
 # Fast DDS re-announces a participant every 3 s by default, and on this machine the first

@@ -8,6 +8,7 @@ known) and ``trackerpose config defaults`` (render every parameter with its unit
 from __future__ import annotations
 
 import dataclasses
+import difflib
 from collections.abc import Collection, Mapping
 from typing import Any
 
@@ -42,6 +43,7 @@ from trackerpose_ros.core.warmup import WarmupParams
 from trackerpose_ros.sim.fusion_stage import FusionOutputParams
 
 SHARED = '/**'
+COMPENSATOR = 'environment_compensator'
 Group = tuple[str, type]
 
 # The /** section: read by every node that evaluates the scenario model.
@@ -134,8 +136,14 @@ def node_parameters(config: Mapping[str, Any], node: str) -> dict[type, Any]:
     own_assigned, unknown_own = _split(own, groups, node)
     unknown_own -= ROS_PARAMETERS
     if unknown_own:
-        raise ParameterError(f'unknown parameter(s) of {node}: {", ".join(sorted(unknown_own))}',
-                             node, unknown_own)
+        declared = [prefix + f.name for prefix, cls in groups for f in dataclasses.fields(cls)]
+        named = []
+        for name in sorted(unknown_own):
+            close = difflib.get_close_matches(name, declared, n=3) or [
+                d for d in declared if d.startswith(name)][:3]
+            named.append(f'{name} (did you mean {" or ".join(close)}?)' if close else name)
+        raise ParameterError(f'unknown parameter(s) of {node}: {", ".join(named)}', node,
+                             unknown_own)
     return {cls: _build(cls, prefix, values, node, own_assigned[prefix, cls])
             for (prefix, cls), values in assigned.items()}
 
@@ -158,6 +166,43 @@ def check_config(config: Mapping[str, Any]) -> None:
         if node not in NODE_GROUPS:
             continue  # nodes without block parameters (user nodes, recorder) are checked by ROS
         node_parameters(config, node)
+
+
+def check_sections(config: Mapping[str, Any]) -> None:
+    """:class:`~trackerpose_ros.config.ParameterError` for a section the rig could not start:
+    neither ``/**``, a rig node (``graph.NODE_NAMES``) nor a node with its own ``command``."""
+    from trackerpose_ros.graph import NODE_NAMES
+
+    for name, section in config.items():
+        if name == SHARED or name in NODE_NAMES or 'command' in (section or {}):
+            continue
+        close = difflib.get_close_matches(name, NODE_NAMES, n=1)
+        hint = f'; did you mean {close[0]}?' if close else ''
+        raise ParameterError(f'section {name!r} is not a rig node and has no command{hint} (a '
+                             'node of your own needs "command:", or --remote if it runs '
+                             'elsewhere)', name, ())
+
+
+def check_calibration_file(config: Mapping[str, Any]) -> None:
+    """What ``environment_compensator`` would only find at start-up: its ``calibration_file``
+    must load and hold every section its parameters need (``ValueError`` naming the
+    parameter; a relative path is taken from the current directory, as the node does)."""
+    if COMPENSATOR not in config:
+        return
+    from trackerpose_ros.calibration.files import load_calibration
+    from trackerpose_ros.core.compensation import Calibration, check_calibration
+
+    params = node_parameters(config, COMPENSATOR)[CompensatorParams]
+    calibration = Calibration()
+    if params.calibration_file:
+        try:
+            calibration = load_calibration(params.calibration_file)
+        except ValueError as exc:
+            raise ValueError(f'parameter {COMPENSATOR}.calibration_file: {exc}') from None
+    try:
+        check_calibration(params, calibration)
+    except ValueError as exc:
+        raise ValueError(f'parameter {COMPENSATOR}.{exc}') from None
 
 
 def _render_group(prefix: str, cls: type, indent: str) -> list[str]:

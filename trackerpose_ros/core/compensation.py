@@ -283,6 +283,14 @@ def index_factor(params: CompensatorParams, calibration: Calibration, temperatur
     return params.nominal_refractive_index / float(n), float(n)
 
 
+def check_calibration(params: CompensatorParams, calibration: Calibration) -> None:
+    """``ValueError`` if ``params`` need a part of the calibration it lacks (the regression
+    index model needs the index section)."""
+    if params.index_model == 'regression' and calibration.index is None:
+        raise ValueError('index_model = regression needs a calibration file with an index '
+                         'section (trackerpose calibrate index)')
+
+
 class EnvironmentCompensator:
     """Holds the latest readings, the cached distance factor and the notch-filter state.
 
@@ -303,9 +311,7 @@ class EnvironmentCompensator:
     def __init__(self, params: CompensatorParams, calibration: Calibration = Calibration(),
                  sample_rate_hz: float = 1000.0,
                  uncertainty: PointUncertaintyParams = DEFAULT_UNCERTAINTY) -> None:
-        if params.index_model == 'regression' and calibration.index is None:
-            raise ValueError('index_model = regression needs a calibration file with an index '
-                             'section (trackerpose calibrate index)')
+        check_calibration(params, calibration)
         self.calibration = calibration
         self.sample_rate_hz = float(sample_rate_hz)
         self.readings = dict(NOMINAL_CONDITIONS)
