@@ -137,21 +137,22 @@ def status_values(msg: DiagnosticArray) -> dict[str, str]:
             for kv in s.values}
 
 
-def test_node_fuses_topics_to_truth_at_every_trigger_and_counts_bad_input(
-        flight, node, ros_session, probe, publish):
-    per_trigger, stamps, truth, offline = flight
-    probe.subscribe('/fusion/odom', reliable=True)
-    probe.subscribe('/diagnostics', reliable=True)
-    wait_matched(publish, ros_session, node)
+def ekf_status(msg: DiagnosticArray) -> DiagnosticStatus:
+    return next(s for s in msg.status if s.name.endswith('ekf_fusion'))
 
+
+def play(publish, probe, per_trigger, stamps, triggers) -> None:
+    """Play ``triggers`` in lockstep: trigger k, its samples (the tracker's last), then wait for
+    the estimate of ``t_k``."""
     def received(imu: str, encoders: str) -> bool:
         values = status_values(probe.latest('/diagnostics')) if probe.count('/diagnostics') \
             else {}
         return (values.get('imu.received'), values.get('encoders.received')) == (imu, encoders)
-    for k, samples in enumerate(per_trigger):
+    for k in triggers:
         trigger = TimeReference(time_ref=time_msg(stamps[k]), source='fpga_trigger')
         publish('/rig/trigger', trigger, stamp=stamps[k])
-        for topic, stamp, value in sorted(samples, key=lambda s: s[0] == '/tracker/point'):
+        for topic, stamp, value in sorted(per_trigger[k],
+                                          key=lambda s: s[0] == '/tracker/point'):
             if k == 0 and topic == '/tracker/point':
                 # Across topics arrival order is free: let the start see IMU and encoders first,
                 # as the offline stage does, so that both start at t_0.
@@ -159,6 +160,23 @@ def test_node_fuses_topics_to_truth_at_every_trigger_and_counts_bad_input(
                                  what='first IMU and encoder samples received')
             publish(topic, message(topic, stamp, value), stamp=None)
         probe.wait_for('/fusion/odom', k + 1, timeout_s=10.0)
+
+
+def next_diagnostics(probe) -> DiagnosticArray:
+    """The first /diagnostics message published from now on (what was in flight has come)."""
+    time.sleep(0.1)
+    seen = probe.count('/diagnostics')
+    return probe.wait_for('/diagnostics', seen + 1, timeout_s=5.0)[seen]
+
+
+def test_node_fuses_topics_to_truth_at_every_trigger_and_counts_bad_input(
+        flight, node, ros_session, probe, publish):
+    per_trigger, stamps, truth, offline = flight
+    probe.subscribe('/fusion/odom', reliable=True)
+    probe.subscribe('/diagnostics', reliable=True)
+    wait_matched(publish, ros_session, node)
+
+    play(publish, probe, per_trigger, stamps, range(len(stamps)))
     outputs = probe.messages('/fusion/odom')
     got = [m.header.stamp.sec * 10**9 + m.header.stamp.nanosec for m in outputs]
     assert got == stamps  # exactly one estimate per trigger, in order, through the lost beam
@@ -221,3 +239,55 @@ def test_node_fuses_topics_to_truth_at_every_trigger_and_counts_bad_input(
     assert int(values['outputs']) == len(stamps)
     assert values['tracker.empty'] == '60'  # the lost beam
     assert node.poll() is None
+
+
+def test_diagnostics_are_current_when_published_warn_while_coasting_and_come_at_the_stop(
+        flight, node, ros_session, probe, publish):
+    """/diagnostics carries the node's values as of its publication (they used to be refreshed
+    by a timer of their own just after it: a second stale, the run's last ones never sent);
+    no tracker point for longer than the tracker timeout is 'timed out: tracker (coasting)',
+    whatever NO_TARGET statuses arrive (they used to keep it 'fusing', silent_s 0.001); the
+    values of the stop are published at the stop."""
+    per_trigger, stamps, _, _ = flight
+    probe.subscribe('/fusion/odom', reliable=True)
+    probe.subscribe('/diagnostics', reliable=True)
+    wait_matched(publish, ros_session, node)
+    timeout_s = EkfParams().tracker_timeout_s
+    lost = range(round(LOST_S[0] * 1000), round(LOST_S[1] * 1000))
+    assert (lost.stop - lost.start) / 1000 > timeout_s
+    # The beam lost since trigger 200 (statuses, no points), to its last lost trigger.
+    play(publish, probe, per_trigger, stamps, range(lost.stop))
+    msg = next_diagnostics(probe)
+    status, values = ekf_status(msg), status_values(msg)
+    assert (status.level, status.message) == (DiagnosticStatus.WARN,
+                                              'timed out: tracker (coasting)')
+    # Every estimate published so far is counted, the newest one named.
+    assert (values['outputs'], values['published_stamp_ns']) == (str(lost.stop),
+                                                                str(stamps[lost.stop - 1]))
+    # Since the last point (trigger 199), not since the last status.
+    assert float(values['tracker.silent_s']) == pytest.approx(
+        (stamps[lost.stop - 1] - stamps[lost.start - 1]) * 1e-9, abs=1e-6)
+    assert int(values['tracker.empty']) == len(lost)
+
+    # Points again: fusing, as of the last trigger.
+    play(publish, probe, per_trigger, stamps, range(lost.stop, len(stamps)))
+    msg = next_diagnostics(probe)
+    status, values = ekf_status(msg), status_values(msg)
+    assert (status.level, status.message) == (DiagnosticStatus.OK, 'fusing')
+    assert (values['outputs'], values['published_stamp_ns']) == (str(len(stamps)),
+                                                                str(stamps[-1]))
+    assert values['tracker.silent_s'] == '0.000'
+    assert 'rejected_imu' not in values
+
+    # Bad input just after a periodic publication (the next is a wall second away), then the
+    # stop: the final values are published on the way out.
+    seen = probe.count('/diagnostics')
+    probe.wait_for('/diagnostics', seen + 1, timeout_s=5.0)
+    publish('/imu/data', imu_msg(stamps[-1], (NAN, 0.0, 9.8), (0.0, 0.0, 0.0), np.eye(3),
+                                 np.eye(3)), stamp=None)
+    time.sleep(0.1)
+    node.send_signal(signal.SIGINT)
+    node.communicate(timeout=10)
+    assert node.returncode == 0
+    probe.wait_until(lambda: status_values(probe.latest('/diagnostics')).get('rejected_imu')
+                     == '1', timeout_s=5.0, what='the final values on /diagnostics')

@@ -1,17 +1,22 @@
 """Per-node status on ``/diagnostics`` (diagnostic_msgs/DiagnosticArray, at least 1 Hz).
 
 Counters and values are kept by the node's callbacks; a steady-clock timer publishes them once
-per wall second, so a stalled rig clock is still reported. An alarm (``alarm(key, message)``
-until ``clear(key)``) raises the published level to at least WARN and leads the message,
-whatever status the node sets meanwhile.
+per wall second, so a stalled rig clock is still reported. Values a node derives from its state
+rather than sets in its callbacks come from its ``refresh`` hook, called right before every
+publication, so each message is current as of its publication. :meth:`Diagnostics.close`
+publishes once more when the node stops, so the last counters of a run are not lost. An alarm
+(``alarm(key, message)`` until ``clear(key)``) raises the published level to at least WARN and
+leads the message, whatever status the node sets meanwhile.
 """
 
 from __future__ import annotations
 
 from collections import Counter
+from collections.abc import Callable
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.clock import Clock, ClockType
+from rclpy.duration import Duration
 from rclpy.node import Node
 
 from trackerpose_ros.nodes.qos import STATUS_QOS
@@ -31,11 +36,16 @@ class Diagnostics:
         The emulated device (e.g. ``'psd'``, ``'imu'``).
     period_s : float
         Wall-clock publication period.
+    refresh : callable, optional
+        Called right before every publication (on the node's executor, or in :meth:`close`)
+        to bring values and status up to date.
     """
 
-    def __init__(self, node: Node, hardware_id: str, period_s: float = 1.0) -> None:
+    def __init__(self, node: Node, hardware_id: str, period_s: float = 1.0,
+                 refresh: Callable[[], None] | None = None) -> None:
         self._node = node
         self._hardware_id = hardware_id
+        self._refresh = refresh
         self.counters: Counter[str] = Counter()
         self.values: dict[str, str] = {}
         self.level = OK
@@ -67,6 +77,8 @@ class Diagnostics:
         self._node.get_logger().warning(f'rejected {key}: {detail}', throttle_duration_sec=5.0)
 
     def publish(self) -> None:
+        if self._refresh is not None:
+            self._refresh()
         level, message = self.level, self.message
         if self.alarms:
             level, message = max(level, WARN), '; '.join([*self.alarms.values(), message])
@@ -77,3 +89,12 @@ class Diagnostics:
         array = DiagnosticArray(status=[status])
         array.header.stamp = self._node.get_clock().now().to_msg()
         self._publisher.publish(array)
+
+    def close(self, timeout_s: float = 0.5) -> None:
+        """The node stops: publish the final values once more (``refresh`` first) and wait up
+        to ``timeout_s`` for reliable subscribers (a recorder) to acknowledge them."""
+        self._timer.cancel()
+        if not self._node.context.ok():
+            return
+        self.publish()
+        self._publisher.wait_for_all_acked(Duration(nanoseconds=round(timeout_s * 1e9)))

@@ -62,10 +62,13 @@ class TriggerClockNode(Node):
         if self._waiting_topics:
             self._subscribe_timer = self.create_timer(
                 0.05, self._subscribe_outputs, clock=Clock(clock_type=ClockType.STEADY_TIME))
+        # The lockstep wait topics only in lockstep mode: realtime does not wait for them.
+        lockstep = (f', lockstep on {list(self.params.lockstep_wait_topics)}'
+                    if self.params.mode == 'lockstep' else '')
         self.get_logger().info(
             f'{self.params.mode} trigger at {self.timing.trigger_rate_hz:g} Hz, /clock at '
             f'{self.timing.trigger_rate_hz / self.clock_decimation:g} Hz, duration '
-            f'{self.params.duration_s:g} s, lockstep on {list(self.params.lockstep_wait_topics)}')
+            f'{self.params.duration_s:g} s{lockstep}')
         self._thread = threading.Thread(target=self._run, name='trigger', daemon=True)
         self._thread.start()
 
