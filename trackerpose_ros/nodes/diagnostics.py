@@ -90,9 +90,12 @@ class Diagnostics:
         array.header.stamp = self._node.get_clock().now().to_msg()
         self._publisher.publish(array)
 
-    def close(self, timeout_s: float = 0.5) -> None:
+    def close(self, timeout_s: float = 0.2) -> None:
         """The node stops: publish the final values once more (``refresh`` first) and wait up
-        to ``timeout_s`` for reliable subscribers (a recorder) to acknowledge them."""
+        to ``timeout_s`` for reliable subscribers (a recorder) to acknowledge them; once (the
+        node runner calls it for every node)."""
+        if self._timer.is_canceled():
+            return
         self._timer.cancel()
         if not self._node.context.ok():
             return

@@ -180,10 +180,6 @@ class EkfFusionNode(Node):
         self.cpu_s['max'] = max(self.cpu_s['max'], spent)
         self.cpu_s['calls'] += 1
 
-    def close(self) -> None:
-        """At the stop: the final values on /diagnostics."""
-        self.diagnostics.close()
-
     # -- diagnostics ------------------------------------------------------------------------
     def _silent_s(self, sensor: str) -> float:
         """Trigger time since ``sensor`` last delivered [s]; for the tracker, since its last

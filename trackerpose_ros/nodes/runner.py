@@ -23,6 +23,7 @@ from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 
+from trackerpose_ros.nodes.diagnostics import Diagnostics
 from trackerpose_ros.nodes.overrides import undeclared_overrides
 from trackerpose_ros.nodes.params import ParameterError
 
@@ -112,6 +113,9 @@ def run_nodes(factories: list[tuple[str, Callable[[], Node]]],
             close = getattr(node, 'close', None)
             if close is not None:
                 close()
+            diagnostics = getattr(node, 'diagnostics', None)
+            if isinstance(diagnostics, Diagnostics):
+                diagnostics.close()  # the run's last counters
             node.destroy_node()
         rclpy.try_shutdown()
     return code
