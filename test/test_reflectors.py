@@ -62,12 +62,19 @@ def draws(errors):
 
 
 @pytest.mark.parametrize('name', ['rrr_1.5in', 'brr_1.5in'])
-def test_sphere_deviation_sigma_is_the_centering_tolerance_of_the_reflector(name):
+def test_sphere_deviation_lies_within_the_centering_tolerance_of_the_reflector(name):
+    """The tolerance is a data-sheet bound: uniform within it (GUM 4.3.7), σ = a/√3. Drawn as
+    the tolerance's 1σ normal, 32 % of precision-grade spheres broke their ±12.7 µm."""
     tolerance = REFLECTORS[name].centering_tolerance_m
     values = draws(ErrorParams(reflector=name))
-    # Sample mean and standard deviation within 4 standard errors of N(0, tolerance).
-    assert abs(values.mean()) < 4 * tolerance / np.sqrt(DRAWS)
-    assert abs(values.std() - tolerance) < 4 * tolerance / np.sqrt(2 * DRAWS)
+    assert np.all(np.abs(values) <= tolerance)
+    # Uniform on [−a, a]: mean 0, σ a/√3, and a tenth of the draws in each tenth of the range.
+    sigma = tolerance / math.sqrt(3.0)
+    assert sphere_deviation_sigma_m(ErrorParams(reflector=name)) == pytest.approx(sigma)
+    assert abs(values.mean()) < 4 * sigma / np.sqrt(DRAWS)
+    assert abs(values.std() - sigma) < 4 * sigma / np.sqrt(DRAWS)
+    counts, _ = np.histogram(values, bins=10, range=(-tolerance, tolerance))
+    assert np.all(np.abs(counts - DRAWS / 10) < 5 * np.sqrt(DRAWS / 10))
 
 
 def test_an_explicit_sigma_overrides_the_reflector_and_the_default_is_error_free():
@@ -87,11 +94,16 @@ def test_an_explicit_sigma_overrides_the_reflector_and_the_default_is_error_free
 
 
 def test_the_draw_keeps_the_generator_stream_of_the_seed():
-    # One standard normal per trial whatever σ: the same seed gives the same z for any reflector.
+    # One draw per trial: the same seed gives the same fraction of the tolerance for any
+    # reflector, and the same z for any explicit σ.
     a = sample_sphere_deviation_m(ErrorParams(reflector='rrr_1.5in'), block_rng(5, 'target_sphere'))
-    b = sample_sphere_deviation_m(ErrorParams(sphere_deviation_sigma_m=10e-6),
+    b = sample_sphere_deviation_m(ErrorParams(reflector='brr_1.5in'), block_rng(5, 'target_sphere'))
+    assert a / 12.7e-6 == pytest.approx(b / 25.4e-6, rel=1e-12)
+    c = sample_sphere_deviation_m(ErrorParams(sphere_deviation_sigma_m=10e-6),
                                   block_rng(5, 'target_sphere'))
-    assert a / 12.7e-6 == pytest.approx(b / 10e-6, rel=1e-12)
+    d = sample_sphere_deviation_m(ErrorParams(sphere_deviation_sigma_m=5e-6),
+                                  block_rng(5, 'target_sphere'))
+    assert c / 10e-6 == pytest.approx(d / 5e-6, rel=1e-12)
 
 
 @pytest.mark.parametrize('adm_offset_m', [0.0, 2.5e-3, -0.4e-3])

@@ -14,7 +14,8 @@ What the instrument measures is not the true SMR centre in ``tracker`` but, in i
    centre along the line of sight (a radial, i.e. distance, offset), drawn once per trial from the
    manufacturing distribution ``N(mean, σ)`` (paper Fig. 8) and constant within the trial, plus
    the ADM offset of the reflector type (``errors.reflector``, ``core.reflectors``). A negative
-   ``sphere_deviation_sigma_m`` (the default) takes σ from the type's centering tolerance.
+   ``sphere_deviation_sigma_m`` (the default) draws it uniformly within the type's centering
+   tolerance instead (a data-sheet bound).
 4. **Angle-encoder biases.** Zero offsets added to the azimuth and elevation encoder readings.
 5. **Non-uniform ambient light.** The ambient light on the PSD has its centroid at
    ``c = ambient_centroid_m`` instead of the detector centre, so it pulls the spot reading towards
@@ -26,6 +27,7 @@ Defaults are no error at all: the apparent target is then the true SMR centre, u
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -97,18 +99,26 @@ class ErrorParams:
 
 
 def sphere_deviation_sigma_m(params: ErrorParams) -> float:
-    """σ of the sphere deviation [m]: ``sphere_deviation_sigma_m``, or when it is negative the
-    centering tolerance of ``reflector``."""
+    """σ of the sphere deviation [m]: ``sphere_deviation_sigma_m``, or when it is negative that
+    of the rectangular distribution within the centering tolerance ``a`` of ``reflector``
+    (``a/√3``)."""
     if params.sphere_deviation_sigma_m >= 0.0:
         return params.sphere_deviation_sigma_m
-    return reflector(params.reflector).centering_tolerance_m
+    return reflector(params.reflector).centering_tolerance_m / math.sqrt(3.0)
 
 
 def sample_sphere_deviation_m(params: ErrorParams, rng: np.random.Generator) -> float:
     """One sphere's optical-centre offset [m] (once per trial): the reflector's ADM offset plus a
-    deviation drawn from ``N(mean, σ)`` (one standard normal draw, whatever σ)."""
-    deviation_m = (params.sphere_deviation_mean_m
-                   + sphere_deviation_sigma_m(params) * rng.standard_normal())
+    deviation of ``mean`` plus, with ``sphere_deviation_sigma_m`` ≥ 0, ``N(0, σ)``; else uniform
+    within ± the reflector's centering tolerance. The tolerance is a manufacturing limit, a
+    bound with nothing known inside it: a rectangular distribution (GUM, JCGM 100:2008, 4.3.7),
+    so no sphere exceeds its data sheet. One draw of ``rng`` either way."""
+    if params.sphere_deviation_sigma_m >= 0.0:
+        spread_m = params.sphere_deviation_sigma_m * rng.standard_normal()
+    else:
+        tolerance_m = reflector(params.reflector).centering_tolerance_m
+        spread_m = tolerance_m * (2.0 * rng.random() - 1.0)
+    deviation_m = params.sphere_deviation_mean_m + spread_m
     return float(optical_offset_m(reflector(params.reflector), deviation_m))
 
 
