@@ -427,3 +427,31 @@ def test_a_point_on_the_manual_air_carries_the_manual_values_uncertainty(monitor
         assert radial == pytest.approx(manual_air_variance_m2(4.0), rel=0.01)
     else:
         assert math.sqrt(radial) < 1.3e-6  # the readings' σ: ranging dominates
+
+
+def test_a_weather_station_offset_leaves_the_error_ciddor_predicts():
+    """A station 0.5 K warm and 15 Pa high (class A tolerances): the compensated points are off
+    by L·(n(T, p)/n(T + 0.5, p + 15) − 1), +1.66 µm at ~3.7 m, where a calibrated one is not."""
+    def radial_mean_m(offsets):
+        config = apply_set(load_rig_config(default_config_path()), offsets)
+        recording = Recording()
+        stage = CompensatorStage(EnvironmentCompensator(CompensatorParams()), recording)
+        Rig(rig_params(config), stages=[stage]).run(0.5, recording=recording)
+        truth = dict(zip(recording.stamps('/rig/truth/odom').tolist(),
+                         recording.values('/rig/truth/odom'), strict=True))
+        stamps = recording.stamps('/tracker/point')
+        later = stamps >= stamps[0] + 0.2  # the readings have arrived
+        true_m = np.linalg.norm([truth[s] for s in stamps[later].tolist()], axis=1)
+        points = np.linalg.norm(recording.values('/tracker/point')[later], axis=1)
+        return float(np.mean(points - true_m)), float(true_m.mean())
+
+    calibrated, distance_m = radial_mean_m([])
+    offset, _ = radial_mean_m(['environment_sensors.temperature_offset_c=0.5',
+                               'environment_sensors.pressure_offset_pa=15.0'])
+    expected = distance_m * (ciddor_index(HENE_VACUUM_WAVELENGTH_M, 20.0, 101325.0, 0.5, 450.0)
+                             / ciddor_index(HENE_VACUUM_WAVELENGTH_M, 20.5, 101340.0, 0.5, 450.0)
+                             - 1.0)
+    # The same seed: the same noise in both runs; the sensors' own noise (0.01 K, 3 Pa) adds
+    # < 0.05 µm.
+    assert offset - calibrated == pytest.approx(expected, abs=5e-8)
+    assert expected == pytest.approx(1.66e-6, abs=0.05e-6)

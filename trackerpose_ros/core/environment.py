@@ -150,6 +150,15 @@ class EnvironmentSensorParams:
                                         low=0.0, high=1e4)
     illuminance_resolution_lx: float = param(1.0, 'illuminance reading resolution', 'lx',
                                              low=1e-6, high=1e4)
+    # Calibration offsets (systematic; 0: a freshly calibrated station): the dominant residual of
+    # air compensation. Class A Pt100 ±0.15 °C (IEC 60751), PTB330 class A ±15 Pa (±0.15 hPa),
+    # PTU300 HUMICAP ±1 %RH (Vaisala data sheets) are typical magnitudes.
+    temperature_offset_c: float = param(0.0, 'temperature sensor calibration offset', 'degC',
+                                        low=-10.0, high=10.0)
+    pressure_offset_pa: float = param(0.0, 'pressure sensor calibration offset', 'Pa',
+                                      low=-1e4, high=1e4)
+    relative_humidity_offset: float = param(0.0, 'humidity sensor calibration offset (fraction)',
+                                            '', low=-1.0, high=1.0)
     # No CO2 sensor: the reading carries the value the compensation assumes (Ciddor reference).
     assumed_co2_ppm: float = param(450.0, 'CO2 mole fraction reported (not measured)',
                                    'umol/mol', low=0.0, high=2000.0)
@@ -180,13 +189,15 @@ class EnvironmentSensors:
         self._rng = rng
 
     def measure(self, air: AirState) -> AirState:
-        """Readings of ``air`` (scalars or arrays); humidity clipped to 0…1, light to ≥ 0."""
+        """Readings of ``air`` (scalars or arrays): the value plus the sensor's calibration
+        offset and noise, quantised; humidity clipped to 0…1, light to ≥ 0."""
         p, rng = self.params, self._rng
-        temperature = _reading(rng, air.temperature_c, p.temperature_noise_c,
-                               p.temperature_resolution_c)
-        pressure = _reading(rng, air.pressure_pa, p.pressure_noise_pa, p.pressure_resolution_pa)
-        humidity = _reading(rng, air.relative_humidity, p.relative_humidity_noise,
-                            p.relative_humidity_resolution)
+        temperature = _reading(rng, np.add(air.temperature_c, p.temperature_offset_c),
+                               p.temperature_noise_c, p.temperature_resolution_c)
+        pressure = _reading(rng, np.add(air.pressure_pa, p.pressure_offset_pa),
+                            p.pressure_noise_pa, p.pressure_resolution_pa)
+        humidity = _reading(rng, np.add(air.relative_humidity, p.relative_humidity_offset),
+                            p.relative_humidity_noise, p.relative_humidity_resolution)
         illuminance = _reading(rng, air.illuminance_lx, p.illuminance_noise_lx,
                                p.illuminance_resolution_lx)
         return AirState(temperature_c=_out(temperature), pressure_pa=_out(pressure),
