@@ -5,6 +5,11 @@ import json
 import numpy as np
 import pytest
 
+from trackerpose_ros.core.refractive_index import (
+    HENE_VACUUM_WAVELENGTH_M,
+    NOMINAL_REFRACTIVE_INDEX,
+    ciddor_index,
+)
 from trackerpose_ros.experiments.registry import experiments, run_experiment
 
 
@@ -48,6 +53,12 @@ def test_air_light_and_humidity_have_the_physical_signs_and_sizes(record):
     # 20 → 80 % RH lowers the index: the raw distance goes from long to short (≈ ±2.5 µm).
     assert n['humidity_10m']['raw_at_20_percent_um'] > 1.0
     assert n['humidity_10m']['raw_at_80_percent_um'] < -1.0
+    # Read at 20 % and 80 % (the ramp's straight line): Ciddor's L (n/n0 − 1) at 10 m, to the
+    # line's noise (1.2 µm IFM noise over the quick run's 1000 points) and Ciddor's curvature.
+    for humidity, key in ((0.2, 'raw_at_20_percent_um'), (0.8, 'raw_at_80_percent_um')):
+        expected_um = 10.0 * (ciddor_index(HENE_VACUUM_WAVELENGTH_M, 20.0, 101325.0, humidity,
+                                           450.0) / NOMINAL_REFRACTIVE_INDEX - 1.0) * 1e6
+        assert n['humidity_10m'][key] == pytest.approx(expected_um, abs=0.25), key
     # ±5 K and ±20 hPa at 10 m: tens of µm raw, the compensated residual a few µm at most even
     # in this time-compressed quick run (the full run states the realistic-rate figure).
     assert n['drift_10m']['raw_peak_um'] > 50.0
@@ -62,3 +73,4 @@ def test_the_paper_comparisons_cover_its_error_figures(record):
     assert {'Fig. 6', 'Fig. 8', 'Fig. 9', 'Fig. 10', 'Fig. 11', 'Fig. 12', 'Fig. 19',
             'Fig. 21'} <= items
     assert all(row['verdict'] for row in record[1]['comparisons'])
+

@@ -59,6 +59,8 @@ SENSOR_ACCURACY = (0.15, 10.0, 0.01)
 # Run lengths [s] (full, quick); the layered errors are evaluated after the notch has settled.
 DURATIONS = {'layered': (20.0, 3.0), 'settle': (2.0, 1.0), 'drift': (300.0, 20.0),
              'humidity': (120.0, 10.0), 'light': (6.0, 1.0)}
+# The distance studies' point rate [Hz] (distance_study): a 1 s running mean is this long.
+DRIFT_RATE_HZ = 100
 SPHERE_TRIALS = (20, 2)
 SPHERE_POPULATION = 2000
 # Extra angle errors of the conversion sweep (Fig. 11) [rad].
@@ -251,7 +253,7 @@ def distance_study(config: dict[str, Any], air: EnvironmentParams, duration_s: f
     No other error is injected; the tracker runs at 100 points/s (air readings at 10 Hz).
     """
     clean = with_environment(only_errors(config), air)
-    params = calibration_params(clean, trigger_rate_hz=100.0)
+    params = calibration_params(clean, trigger_rate_hz=float(DRIFT_RATE_HZ))
     session = NestSession(params, NEST_10M)
     session.dwell(duration_s, settle_s=0.0)
     recording, rate = session.recording, session.rate_hz
@@ -272,6 +274,11 @@ def distance_study(config: dict[str, Any], air: EnvironmentParams, duration_s: f
                pressure_pa=np.asarray(air_true.pressure_pa),
                humidity=np.asarray(air_true.relative_humidity))
     return out
+
+
+def running_mean(values: np.ndarray, window: int) -> np.ndarray:
+    """Means of ``window`` consecutive values (the whole windows only)."""
+    return np.convolve(values, np.full(window, 1.0 / window), mode='valid')
 
 
 def systematic_um(values_um: np.ndarray, key: np.ndarray, bins: int = 10) -> float:
@@ -383,6 +390,7 @@ def run(out_dir: Path, seed: int, quick: bool) -> ExperimentResult:
 def summarise(recovered: dict, trajectory: dict, drift: dict, humidity: dict, light: dict,
               trials: dict, results: dict, calibration: Calibration, linear) -> dict[str, Any]:
     noise_um = drift['rig sensors_um'] - drift['ideal sensors_um']
+    raw_vs_humidity = np.polyfit(humidity['humidity'], humidity['raw_um'], 1)
     return {
         'calibration': recovered,
         'calibration_summaries': {name: r.summary for name, r in results.items()},
@@ -392,7 +400,8 @@ def summarise(recovered: dict, trajectory: dict, drift: dict, humidity: dict, li
                        ('slope_um_per_urad', 'angle_error_urad', 'before_xy_um',
                         'after_xy_um')},
         'drift_10m': {
-            'raw_peak_um': float(np.max(np.abs(drift['raw_um']))),
+            # Of the 1 s running mean: the IFM's white noise (1.2 µm) would add to a sample's.
+            'raw_peak_um': float(np.max(np.abs(running_mean(drift['raw_um'], DRIFT_RATE_HZ)))),
             'temperature_range_c': [float(drift['temperature_c'].min()),
                                     float(drift['temperature_c'].max())],
             'pressure_range_pa': [float(drift['pressure_pa'].min()),
@@ -415,10 +424,10 @@ def summarise(recovered: dict, trajectory: dict, drift: dict, humidity: dict, li
             'degree_1_coefficients': linear.coefficients,
         },
         'humidity_10m': {
-            'raw_at_20_percent_um': float(np.mean(humidity['raw_um'][humidity['humidity']
-                                                                      < 0.25])),
-            'raw_at_80_percent_um': float(np.mean(humidity['raw_um'][humidity['humidity']
-                                                                      > 0.75])),
+            # A straight line through the raw errors over the 20 → 80 % ramp, read at its ends
+            # (the mean of a band would be that of the band's middle).
+            'raw_at_20_percent_um': float(np.polyval(raw_vs_humidity, 0.2)),
+            'raw_at_80_percent_um': float(np.polyval(raw_vs_humidity, 0.8)),
             'compensated_systematic_um': systematic_um(humidity['rig sensors_um'],
                                                        humidity['humidity']),
         },

@@ -179,8 +179,9 @@ def comparisons(n: dict) -> list[PaperComparison]:
         PaperComparison(
             'Fig. 6', 'distance drift with temperature at 10 m, before / after',
             '> 0.5 m at high temperature; after: overlaps the truth',
-            f'raw peak {d["raw_peak_um"]:.0f} µm over {d["temperature_range_c"][0]:.1f}–'
-            f'{d["temperature_range_c"][1]:.1f} °C with ±20 hPa and 20–80 % RH; after (ideal '
+            f'raw peak {d["raw_peak_um"]:.0f} µm (1 s mean) over '
+            f'{d["temperature_range_c"][0]:.1f}–{d["temperature_range_c"][1]:.1f} °C with '
+            '±20 hPa and 20–80 % RH; after (ideal '
             f'sensors) systematic {d["ideal_systematic_um"]:.3f} µm, (rig sensors) '
             f'{d["rig_sensors_systematic_um"]:.3f} µm; sensor accuracy as offsets '
             f'{d["sensor_accuracy_offsets_um"]["combined"]:.2f} µm',
@@ -243,7 +244,7 @@ def comparisons(n: dict) -> list[PaperComparison]:
             'Fig. 21', 'humidity 20–80 % at 10 m',
             'negligible; compensation reduces it further',
             f'raw {n["humidity_10m"]["raw_at_20_percent_um"]:.2f} µm at 20 % to '
-            f'{n["humidity_10m"]["raw_at_80_percent_um"]:.2f} µm at 80 %; compensated '
-            f'systematic {n["humidity_10m"]["compensated_systematic_um"]:.2f} µm',
+            f'{n["humidity_10m"]["raw_at_80_percent_um"]:.2f} µm at 80 % (the ramp\'s line); '
+            f'compensated systematic {n["humidity_10m"]["compensated_systematic_um"]:.2f} µm',
             'agrees: −0.0085 ppm/%RH, a few µm at 10 m'),
     ]
