@@ -697,3 +697,78 @@ def test_node_subcommand_runs_one_node_with_its_ros_arguments(domain):
     unknown = subprocess.run([sys.executable, '-m', 'trackerpose_ros.cli', 'node', 'nope'],
                              capture_output=True, text=True, timeout=60)
     assert unknown.returncode == 2 and "invalid choice: 'nope'" in unknown.stderr
+
+
+MUTE_AFTER = '''\
+import sys
+import rclpy
+from nav_msgs.msg import Odometry
+from sensor_msgs.msg import TimeReference
+rclpy.init()
+node = rclpy.create_node('ekf_fusion')
+publisher = node.create_publisher(Odometry, '/fusion/odom', 10)
+limit, count = int(sys.argv[1]), [0]
+def on_trigger(msg):
+    count[0] += 1
+    if count[0] <= limit:
+        out = Odometry()
+        out.header.stamp = msg.header.stamp
+        publisher.publish(out)
+node.create_subscription(TimeReference, '/rig/trigger', on_trigger, 10)
+try:
+    rclpy.spin(node)
+except BaseException:
+    pass
+'''
+
+
+@pytest.mark.parametrize('answered', [50, 20])
+def test_a_lockstep_run_that_timed_out_exits_3_and_lists_the_problems(tmp_path, domain,
+                                                                      answered):
+    """An output node that stops answering after 20 of 50 triggers: the run finished, but not
+    reproducibly (it used to exit 0); the nodes' last statuses are listed as the report does."""
+    script = tmp_path / 'fusion.py'
+    script.write_text(MUTE_AFTER)
+    result = subprocess.run(
+        [sys.executable, '-m', 'trackerpose_ros.cli', 'rig', '--nodes', 'trigger_clock,ekf_fusion',
+         '--clock', 'lockstep', '--duration', '0.05', '--replace',
+         f'ekf_fusion={sys.executable} {script} {answered}',
+         '--set', 'trigger_clock.lockstep_timeout_s=0.02'],
+        capture_output=True, text=True, timeout=120, cwd=tmp_path)
+    if answered == 50:
+        assert result.returncode == 0, result.stderr[-2000:]
+        assert 'problems' not in result.stderr
+        return
+    assert result.returncode == 3, result.stderr[-2000:]
+    assert "problems in the nodes' last /diagnostics" in result.stderr
+    timeouts = int(result.stderr.split('`lockstep_timeouts` = ')[1].split()[0])
+    assert 25 <= timeouts <= 30  # the 30 unanswered triggers (the last may end the run)
+    assert f'lockstep timed out {timeouts} time(s)' in result.stderr
+
+
+def test_a_failing_callback_does_not_stop_the_session(ros_domain, capfd):
+    """The rig's listeners run on one session thread: a callback that raises (a message field
+    of an unexpected type) is printed, and later calls still run."""
+    from std_msgs.msg import String
+
+    from trackerpose_ros.orchestrator import RosSession
+
+    session = RosSession('trackerpose_test_session')
+    try:
+        received = []
+
+        def fails(msg):
+            received.append(msg.data)
+            raise ValueError('a bug in a listener')
+
+        session.call(session.node.create_subscription, String, '/listener_bug', fails, 10)
+        publisher = session.call(session.node.create_publisher, String, '/listener_bug', 10)
+        deadline = time.monotonic() + 10.0
+        while not received and time.monotonic() < deadline:
+            session.call(publisher.publish, String(data='x'))
+            time.sleep(0.05)
+        assert received
+        assert session.call(lambda: 'still spinning') == 'still spinning'
+        assert 'a bug in a listener' in capfd.readouterr().err
+    finally:
+        session.close()

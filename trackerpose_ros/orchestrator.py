@@ -43,6 +43,7 @@ import sys
 import tempfile
 import threading
 import time
+import traceback
 from collections import deque
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from concurrent.futures import Future
@@ -55,6 +56,7 @@ from trackerpose_ros.cdr import header_stamp_ns
 from trackerpose_ros.cli import bounded
 from trackerpose_ros.core.params import from_mapping, param, validate
 from trackerpose_ros.graph import NODE_NAMES, TRIGGER_CLOCK
+from trackerpose_ros.rig_health import EXIT_LOCKSTEP_TIMEOUTS, HealthListener
 from trackerpose_ros.text_table import text_table
 from trackerpose_ros.wiring import node_role, set_param, wire_trigger_clock
 
@@ -438,7 +440,10 @@ class RosSession:
 
     def _spin(self) -> None:
         while self._running:
-            self.executor.spin_once(timeout_sec=0.5)
+            try:
+                self.executor.spin_once(timeout_sec=0.5)
+            except Exception:  # a callback's bug must not stop every later call on the session
+                traceback.print_exc(file=sys.stderr)
 
     def call(self, fn: Callable[..., Any], *args: Any, timeout_s: float = 10.0) -> Any:
         """Run ``fn(*args)`` on the executor thread and return its result."""
@@ -805,6 +810,7 @@ class Rig:
         self._lock = threading.RLock()
         self._pump: LogPump | None = None
         self.counter: TopicCounter | None = None
+        self.health: HealthListener | None = None
         self.outcome: RigExit | None = None
         self._stopped = False
         self._started = False
@@ -844,6 +850,8 @@ class Rig:
             self.say(f'run directory {self.plan.run_dir}; {network_summary()}')
             if self._session is None:
                 self._session = RosSession()
+            self.health = HealthListener(self._session)
+            self.health.start()
             if self._want_summary:
                 self.counter = TopicCounter(self._session)
                 self.counter.start()
@@ -918,6 +926,9 @@ class Rig:
                               f'{self._stop_timeout_s:g} s; killing it')
                 _killpg(child.proc.pid, signal.SIGKILL)
                 child.proc.wait()
+            if self.health is not None:
+                # After the nodes' final statuses (each waited for this reader's ack).
+                self.health.stop()
             if self.counter is not None:
                 self.counter.stop()
             if self._own_session and self._session is not None:
@@ -1117,9 +1128,31 @@ def _terminate(signum: int, _frame: object) -> None:
     raise SystemExit(128 + signum)
 
 
+def _health_verdict(health: HealthListener | None, outcome: RigExit) -> RigExit:
+    """Print the problems of the nodes' last statuses; a finished lockstep run whose trigger
+    clock timed out becomes :data:`~trackerpose_ros.rig_health.EXIT_LOCKSTEP_TIMEOUTS`."""
+    if health is None:
+        return outcome
+    problems = health.problems()
+    if problems:
+        print("trackerpose rig: problems in the nodes' last /diagnostics (as trackerpose report "
+              'lists them):', file=sys.stderr)
+        for line in problems:
+            print(f'  {line}', file=sys.stderr)
+    timeouts = health.lockstep_timeouts()
+    if outcome.code == 0 and timeouts:
+        print(f'trackerpose rig: error: lockstep timed out {timeouts} time(s): the trigger clock '
+              'went on without every output, so this run is not reproducible (a node too slow '
+              'or stalled; raise trigger_clock.lockstep_timeout_s if it is only slow)',
+              file=sys.stderr)
+        return RigExit(EXIT_LOCKSTEP_TIMEOUTS, 'lockstep timed out')
+    return outcome
+
+
 def run(args: argparse.Namespace) -> int:
     """``trackerpose rig``: 0 when the trigger clock reached its duration, 1 on a node failure,
-    2 on a configuration error, 128 + signal number when stopped by SIGINT/SIGTERM."""
+    2 on a configuration error, 3 when a lockstep run finished but timed out waiting for
+    outputs, 128 + signal number when stopped by SIGINT/SIGTERM."""
     try:
         seed = [] if args.seed is None else [f'all.seed={args.seed}']
         sets = [*args.sets, *seed]
@@ -1163,6 +1196,7 @@ def run(args: argparse.Namespace) -> int:
         signal.signal(signal.SIGTERM, previous)
     if rig.counter is not None:
         print(rig.counter.table())
+    outcome = _health_verdict(rig.health, outcome)
     if outcome.code == 1:
         print(f'trackerpose rig: error: {outcome.reason}', file=sys.stderr)
     if args.run_dir is None:

@@ -88,7 +88,10 @@ class NodeStatus:
     last_warning: tuple[int, str] | None = None  # (level, message)
 
     def add(self, status: Any) -> None:
-        self.level, self.message = int(status.level), status.message
+        # A byte field: an int from a bag (rosbags), one-byte bytes from rclpy.
+        level = status.level
+        self.level = level[0] if isinstance(level, bytes | bytearray) else int(level)
+        self.message = status.message
         self.counters = {}
         for kv in status.values:
             with contextlib.suppress(ValueError):
