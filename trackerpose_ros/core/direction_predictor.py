@@ -34,6 +34,8 @@ class DirectionPredictor:
         self._gain = tuple(self.gain.tolist())
         self._axes: list[tuple[float, float, float]] | None = None   # (θ, ω, α) per axis
         self.stamp_s = math.nan
+        # (ω, α) per axis the next update starts with after a restart.
+        self._start_motion = ((0.0, 0.0), (0.0, 0.0))
 
     @property
     def started(self) -> bool:
@@ -45,16 +47,21 @@ class DirectionPredictor:
         """The state (3, 2): rows θ, ω, α; columns az, el (None before the first update)."""
         return None if self._axes is None else np.array(self._axes).T
 
-    def restart(self) -> None:
-        """Forget the estimate: the next :meth:`update` starts at rest at its direction."""
+    def restart(self, rates_radps: tuple[float, float] = (0.0, 0.0),
+                accelerations_radps2: tuple[float, float] = (0.0, 0.0)) -> None:
+        """Forget the estimate: the next :meth:`update` starts at its direction with these rates
+        and accelerations (az, el) (by default at rest)."""
         self._axes = None
         self.stamp_s = math.nan
+        self._start_motion = tuple(zip((float(w) for w in rates_radps),
+                                       (float(a) for a in accelerations_radps2), strict=True))
 
     def update(self, stamp_s: float, direction_rad: np.ndarray) -> None:
         """Fuse the measured direction (az, el) [rad] at ``stamp_s``."""
         measured = [float(direction_rad[0]), float(direction_rad[1])]
         if self._axes is None:
-            self._axes = [(measured[0], 0.0, 0.0), (measured[1], 0.0, 0.0)]
+            self._axes = [(z, *motion) for z, motion in zip(measured, self._start_motion,
+                                                            strict=True)]
         else:
             g0, g1, g2 = self._gain
             axes = []

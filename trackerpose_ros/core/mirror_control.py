@@ -10,8 +10,21 @@ Per centroid of trigger ``k`` (DESIGN.md §1, data flow), :meth:`MirrorControl.u
    order ``e_az = x / (2 g L cos el)``, ``e_el = y / (2 g L)``.
 2. **Controller.** One controller per axis, chosen by ``controller`` (``pid``: ``core.pid``,
    ``lqr``: ``core.lqr``, each axis designed on its own motor, ``fuzzy``: ``core.fuzzy``), with
-   ``dt`` from the stamps. A switch at runtime hands the last voltage and error of each axis to
-   the new controller's ``initialise`` (no bump).
+   ``dt`` from the stamps. **Switch at runtime** (:meth:`MirrorControl.configure`): each axis's
+   new controller starts in its own steady state at the *steady feedback voltage* ``v̄`` — the
+   mean controller output (voltage minus feedforward) over the last ``STEADY_VOLTAGE_WINDOW_S``
+   of lock — at zero error (``initialise(v̄, 0)``: the PID's integral, the LQR's integral with
+   its observer at the fixed point, the fuzzy controller's fading bias hold ``v̄``); the error of
+   the next centroid reaches it as a measurement, which it corrects with its own dynamics.
+   Not the last voltage: the LQR's and the fuzzy controller's outputs carry their state
+   feedback and chatter from trigger to trigger (σ ≈ 15 mV and 2 mV on the default trajectory),
+   and a PID integral that takes over one such sample holds it as a bias — with k_p = 36 V/rad
+   the 7 mV the LQR handed over held the beam 190 µrad (1.5 mm of spot at 4 m) off, unwound over
+   seconds (k_i / k_p = 1 s⁻¹). Not the last error either: taken over as an operating point it
+   is balanced by the new controller's integral, and the LQR took 0.2–0.5 s (its integral mode)
+   instead of two triggers to remove the PID's steady lag of ≈ 70 µm. So the beam is kept where
+   it was, not the voltage: the first command after a switch differs from the last by the
+   chatter and by the new controller's answer to the error.
 3. **Lock.** The spot is NaN while the signal is below the lock threshold. Lock states:
 
    ``LOCKED``       the PSD error drives the loop; the target direction (encoder + error) feeds a
@@ -21,20 +34,32 @@ Per centroid of trigger ``k`` (DESIGN.md §1, data flow), :meth:`MirrorControl.u
                     dropouts without a change of plan;
    ``REACQUIRING``  later: the loop slews to the predicted target direction, from the fused
                     odometry (``/fusion/odom``, position + velocity · age) when an estimate younger
-                    than ``odom_timeout_s`` exists, else from the dead reckoning (extrapolated at
-                    most ``extrapolation_limit_s``, then held);
+                    than ``odom_timeout_s`` exists, with that prediction's rate and acceleration
+                    as the feedforward, else from the dead reckoning (extrapolated at most
+                    ``extrapolation_limit_s``, then held);
    ``SEARCHING``    with ``search``, after ``search_after_s`` more: the loop scans an Archimedean
                     spiral (``core.target_search``) around the predicted direction of the search's
                     start; while fresh odometry comes in, around the moving odometry prediction.
                     A pass ends beyond ``search_radius_rad`` and the next starts at the centre
                     (``searches`` counts the passes). The feedforward is the spiral's own rate and
-                    acceleration (known exactly; the PID then only corrects), and at the relock
-                    the predictor restarts from the measured direction (its state is as old as
-                    the outage and was wrong, or there would have been no search).
+                    acceleration (known exactly; the PID then only corrects).
 
    Without a spot the error is the predicted direction minus the encoder angles. The loop is
    ``LOCKED`` again at the first finite spot; the outage's length (loss → relock) is
    ``reacquisition_time_s``, that of the search (start → relock) ``search_time_s``.
+
+   **Relock after** ``REACQUIRING`` **or** ``SEARCHING``: the predictor restarts at the measured
+   direction with the target motion of the reference the loop was following — the odometry's
+   when fresh, else the dead reckoning's (none after a search: it was wrong, or there would have
+   been no search) — and the controllers start again at the steady feedback voltage of before
+   the loss, as after a switch. The predictor's state is as old as the outage, and its
+   steady-state gains, designed for an estimate one period old, would turn the extrapolation's
+   miss into rate and acceleration: the default trajectory with the beam blocked for 0.5 s at
+   τ = 1 s, reacquired from the odometry, relocked 4.9 mrad in elevation from the dead
+   reckoning's prediction, the predicted acceleration rose to 3.5 rad/s² in 15 triggers and its
+   feedforward drove the PID's spot 2.8 mm off (the LQR's and the fuzzy controller's 0.68 mm).
+   The integrals hold what they integrated against a prediction while no spot was seen (the
+   PID's by 0.55 mV in azimuth there: ≈ 190 µm RMS of spot still 0.3–1 s after the relock).
 
 The command of trigger ``k`` drives the motors from ``t_k`` to ``t_{k+1}`` (sim/rig.py). With
 ``command_latency_triggers`` D > 0 it drives them from ``t_{k+D}`` (``core.command_latency``): the
@@ -73,6 +98,13 @@ CONTROLLERS = ('pid', 'lqr', 'fuzzy')
 # By default the distance (and the fused pose) used for the centroid of t_k is the newest one
 # stamped t_k−2 or earlier.
 DISTANCE_LAG_TRIGGERS = 2
+# The steady feedback voltage a new controller starts from is the mean controller output over
+# this long. Measured on the default trajectory (0.5–3.15 s, seed 42, azimuth): the LQR's
+# output chatters by σ ≈ 15 mV from trigger to trigger; its mean over 20 / 50 / 100 / 200 ms is
+# 0.76 / 0.40 / 0.32 / 0.28 mV RMS from the integral of a PID run on the same trajectory, and
+# the fuzzy controller's and the PID's own 0.1 s means are 0.28 mV from it (the PID's
+# proportional share). 0.1 s is well inside the PID's integral time k_p / k_i = 1 s.
+STEADY_VOLTAGE_WINDOW_S = 0.1
 
 
 class LockState(Enum):
@@ -249,6 +281,9 @@ class MirrorControl:
             maxlen=params.control.odometry_lag_triggers + 64)
         self.voltages_v = np.zeros(2)
         self.error_rad = np.zeros(2)
+        # The controllers' outputs (feedback voltages, az and el) of the last locked updates.
+        self._feedback_v: deque[tuple[float, float]] = deque(
+            maxlen=max(1, round(STEADY_VOLTAGE_WINDOW_S / self.dt_s)))
         # Target rate and acceleration ((ω_az, ω_el), (α_az, α_el)) of the last update.
         self.motion: tuple[tuple[float, float], tuple[float, float]] = ((0.0, 0.0), (0.0, 0.0))
         self.lock_state = LockState.LOCKED
@@ -271,18 +306,29 @@ class MirrorControl:
         return SentCommands(latency, self.dt_s) if latency else None
 
     def configure(self, params: ControllerParams) -> None:
-        """New parameters at runtime; the new controllers take over the last voltages without a
-        bump (``initialise`` with each axis's last voltage and error)."""
+        """New parameters at runtime; the new controllers start at the steady feedback voltage
+        (:attr:`steady_feedback_v`, see the module text), which keeps the beam where it was."""
         if params.control.command_latency_triggers != \
                 self.params.control.command_latency_triggers:
             self.sent = self._sent_commands(params)
         self.params = params
         self.motors = axis_motor_params(params.model)
         self.controllers = build_axis_controllers(params, self.dt_s)
-        feedforward = self._feedforward_v(self.motion)
-        for axis, controller in enumerate(self.controllers):
-            controller.initialise(float(self.voltages_v[axis]) - feedforward[axis],
-                                  float(self.error_rad[axis]))
+        self._hand_over()
+
+    @property
+    def steady_feedback_v(self) -> np.ndarray:
+        """The steady part of the feedback voltages (az, el) [V]: the mean controller output
+        over the last ``STEADY_VOLTAGE_WINDOW_S`` of lock (zero before any)."""
+        if not self._feedback_v:
+            return np.zeros(2)
+        return np.array(self._feedback_v).mean(axis=0)
+
+    def _hand_over(self) -> None:
+        """Start each axis's controller in its steady state at :attr:`steady_feedback_v`."""
+        for controller, voltage_v in zip(self.controllers, self.steady_feedback_v.tolist(),
+                                         strict=True):
+            controller.initialise(voltage_v, 0.0)
 
     def set_distance(self, distance_m: float) -> None:
         """Use this tracker distance [m] from now on."""
@@ -344,16 +390,49 @@ class MirrorControl:
         (_, w_az, a_az), (_, w_el, a_el) = self.predictor.extrapolate_axes(stamp_s)
         return (w_az, w_el), (a_az, a_el)
 
+    def _fresh_odometry(self, stamp_s: float) -> bool:
+        """Whether an odometry estimate younger than ``odom_timeout_s`` exists at ``stamp_s``."""
+        return self.odometry is not None \
+            and 0.0 <= stamp_s - self.odometry[0] <= self.params.control.odom_timeout_s
+
     def _odometry_direction(self, stamp_s: float,
                             encoder_angles_rad: np.ndarray) -> np.ndarray | None:
         """Direction (az, el) [rad] of the odometry's prediction for ``stamp_s`` (unwrapped next
         to the encoder angles), None without an estimate younger than ``odom_timeout_s``."""
-        if self.odometry is None \
-                or not 0.0 <= stamp_s - self.odometry[0] <= self.params.control.odom_timeout_s:
+        if not self._fresh_odometry(stamp_s):
             return None
         at_s, position, velocity = self.odometry
         _, az, el = cartesian_to_spherical(position + velocity * (stamp_s - at_s))
         return encoder_angles_rad + wrap_angle_rad(np.array([az, el]) - encoder_angles_rad)
+
+    def _odometry_motion(self, stamp_s: float) -> tuple | None:
+        """Rate and acceleration ``((ω_az, ω_el), (α_az, α_el))`` of the odometry's predicted
+        direction at ``stamp_s``, None without an estimate younger than ``odom_timeout_s``.
+
+        The prediction is the straight line at the fused velocity; its direction's rate and
+        (geometric) acceleration are central differences over one trigger period.
+        """
+        if not self._fresh_odometry(stamp_s):
+            return None
+        at_s, position, velocity = self.odometry
+        h = self.dt_s
+        directions = [cartesian_to_spherical(position + velocity * (stamp_s + t - at_s))[1:]
+                      for t in (-h, 0.0, h)]
+        steps = [[wrap_angle_scalar(float(later[i] - earlier[i])) for i in range(2)]
+                 for earlier, later in zip(directions[:-1], directions[1:], strict=True)]
+        return (tuple((steps[0][i] + steps[1][i]) / (2.0 * h) for i in range(2)),
+                tuple((steps[1][i] - steps[0][i]) / h ** 2 for i in range(2)))
+
+    def _relock_motion(self, stamp_s: float) -> tuple:
+        """The target motion ``((ω_az, ω_el), (α_az, α_el))`` the predictor restarts with at a
+        relock after ``REACQUIRING`` or ``SEARCHING``: the odometry's when fresh, else the dead
+        reckoning's when reacquiring, else none (the search's dead reckoning was wrong)."""
+        motion = self._odometry_motion(stamp_s)
+        if motion is not None:
+            return motion
+        if self.lock_state == LockState.REACQUIRING:
+            return self._target_motion(stamp_s)
+        return (0.0, 0.0), (0.0, 0.0)
 
     def _predicted_direction(self, stamp_s: float, encoder_angles_rad: np.ndarray) -> np.ndarray:
         if self.lock_state == LockState.REACQUIRING:
@@ -434,7 +513,9 @@ class MirrorControl:
                 self.reacquisition_time_s = stamp_s - self.lost_at_s
                 if self.lock_state == LockState.SEARCHING:
                     self.search_time_s = stamp_s - self.search_started_s
-                    self.predictor.restart()
+                if self.lock_state != LockState.HOLDING:
+                    self.predictor.restart(*self._relock_motion(stamp_s))
+                    self._hand_over()
                 self.lock_state = LockState.LOCKED
             self.predictor.update(stamp_s, (az + error[0], el + error[1]))
             if self.sent is not None:
@@ -463,11 +544,19 @@ class MirrorControl:
             else:
                 predicted = self._predicted_direction(stamp_s + ahead_s, reference).tolist()
             error = (predicted[0] - ahead[0], predicted[1] - ahead[1])
-        self.motion = self._search_motion if self.lock_state == LockState.SEARCHING \
-            else self._target_motion(stamp_s + ahead_s)
+        if self.lock_state == LockState.SEARCHING:
+            self.motion = self._search_motion
+        else:
+            odometry = self._odometry_motion(stamp_s + ahead_s) \
+                if self.lock_state == LockState.REACQUIRING else None
+            self.motion = odometry if odometry is not None \
+                else self._target_motion(stamp_s + ahead_s)
         feedforward = self._feedforward_v(self.motion)
-        self.voltages_v = np.array([feedforward[axis] + controller.update(error[axis], dt_s)
-                                    for axis, controller in enumerate(self.controllers)])
+        feedback = tuple(controller.update(error[axis], dt_s)
+                         for axis, controller in enumerate(self.controllers))
+        if self.lock_state == LockState.LOCKED:
+            self._feedback_v.append(feedback)
+        self.voltages_v = np.array([feedforward[axis] + feedback[axis] for axis in range(2)])
         self.error_rad = np.array(error)
         self.stamp_s = float(stamp_s)
         if self.sent is not None:
