@@ -199,7 +199,8 @@ class EkfFusionNode(Node):
                         'out_of_order', 'too_late'):
                 d.set(f'{name}.{"gate_rejected" if key == "rejected" else key}',
                       getattr(s, key))
-            d.set(f'{name}.nis_mean', f'{s.nis_mean:.3f}')
+            if name != 'imu':  # the IMU drives the prediction: no innovation to normalise
+                d.set(f'{name}.nis_mean', f'{s.nis_mean:.3f}')
             d.set(f'{name}.latency_mean_ms', f'{1e3 * link.latency_mean_s:.3f}')
             d.set(f'{name}.latency_max_ms', f'{1e3 * link.latency_max_s:.3f}')
             d.set(f'{name}.silent_s', f'{self._silent_s(name):.3f}')
