@@ -77,6 +77,9 @@ class EnvironmentCompensatorNode(Node):
         self.diagnostics.set('weather_monitor', params.weather_monitor)
         sections = [n for n in ('index', 'sphere', 'coordinates', 'illumination', 'vibration')
                     if getattr(calibration, n) is not None]
+        if 'index' in sections and params.index_model != 'regression':
+            # Only the regression model reads it (index_model is read-only: it stays unused).
+            sections[0] = f'index unused by index_model {params.index_model}'
         self.diagnostics.set('calibration', ', '.join(sections) or 'none')
         self.state: dict[str, str] | None = None
         self.read_only_gap: str | None = None  # reported gap (read_only, readings fresh)
