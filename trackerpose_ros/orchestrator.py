@@ -901,23 +901,27 @@ class Rig:
                 return None
 
     def stop(self) -> None:
-        """Stop every node: SIGINT to each group, SIGKILL after the grace period. Idempotent."""
+        """Stop every node: SIGINT to each group (the recorder's once the others have ended),
+        SIGKILL after the grace period. Idempotent."""
         with self._lock, _signals_deferred():
             if self._stopped:
                 return
             self._stopped = True
             atexit.unregister(self.stop)
-            live = [c.proc for c in self._children.values()
-                    if c.proc is not None and c.proc.poll() is None]
-            for child in self._children.values():
-                if child.proc in live:
+            # The recorder last, so the bag gets what the nodes publish as they stop (their
+            # final /diagnostics).
+            recorders = [c for c in self._children.values() if c.launch.name == BAG_RECORDER]
+            others = [c for c in self._children.values() if c not in recorders]
+            for phase in (others, recorders):
+                live = [c for c in phase if c.proc is not None and c.proc.poll() is None]
+                for child in live:
                     # A node still starting (importing, not yet in the graph) would print a
                     # KeyboardInterrupt traceback for SIGINT; SIGTERM ends it quietly.
                     _killpg(child.proc.pid, signal.SIGINT if child.up else signal.SIGTERM)
-            deadline = time.monotonic() + self._stop_timeout_s
-            for proc in live:
-                with contextlib.suppress(subprocess.TimeoutExpired):
-                    proc.wait(timeout=max(0.0, deadline - time.monotonic()))
+                deadline = time.monotonic() + self._stop_timeout_s
+                for child in live:
+                    with contextlib.suppress(subprocess.TimeoutExpired):
+                        child.proc.wait(timeout=max(0.0, deadline - time.monotonic()))
             for child in self._children.values():
                 if child.proc is None:
                     continue

@@ -90,14 +90,19 @@ class Diagnostics:
         array.header.stamp = self._node.get_clock().now().to_msg()
         self._publisher.publish(array)
 
-    def close(self, timeout_s: float = 0.2) -> None:
-        """The node stops: publish the final values once more (``refresh`` first) and wait up
-        to ``timeout_s`` for reliable subscribers (a recorder) to acknowledge them; once (the
-        node runner calls it for every node)."""
+    def close(self) -> bool:
+        """The node stops: publish the final values once more (``refresh`` first); once (the
+        node runner calls it for every node). True if published: then :meth:`wait_acked`
+        before the node is destroyed, or a reader may never get it."""
         if self._timer.is_canceled():
-            return
+            return False
         self._timer.cancel()
         if not self._node.context.ok():
-            return
+            return False
         self.publish()
-        self._publisher.wait_for_all_acked(Duration(nanoseconds=round(timeout_s * 1e9)))
+        return True
+
+    def wait_acked(self, timeout_s: float) -> bool:
+        """Wait up to ``timeout_s`` until every reliable reader (a recorder, the rig) has
+        acknowledged what was published."""
+        return self._publisher.wait_for_all_acked(Duration(nanoseconds=round(timeout_s * 1e9)))

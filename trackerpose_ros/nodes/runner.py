@@ -54,6 +54,10 @@ class StopRequest:
 # event cost ~3.5 % of a busy node process's CPU (py-spy: rclpy.ok() and the nodes' done flags,
 # ~3 µs per callback); the stop then waits for at most this, plus the callback in progress.
 CHECK_PERIOD_S = 0.01
+# How long a stopping process waits for its readers to acknowledge the nodes' final
+# /diagnostics [s of wall time], all nodes at once: a loaded CI machine took > 0.2 s for one.
+# Well inside the rig's 3 s grace between SIGINT and SIGKILL.
+FINAL_STATUS_ACK_S = 1.0
 
 
 def spin_until_done(executor: EventsExecutor, nodes: list[Node],
@@ -109,13 +113,18 @@ def run_nodes(factories: list[tuple[str, Callable[[], Node]]],
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
+        published = []
         for node in nodes:
             close = getattr(node, 'close', None)
             if close is not None:
                 close()
             diagnostics = getattr(node, 'diagnostics', None)
-            if isinstance(diagnostics, Diagnostics):
-                diagnostics.close()  # the run's last counters
+            if isinstance(diagnostics, Diagnostics) and diagnostics.close():
+                published.append(diagnostics)  # the run's last counters
+        deadline = time.monotonic() + FINAL_STATUS_ACK_S
+        for diagnostics in published:
+            diagnostics.wait_acked(max(0.0, deadline - time.monotonic()))
+        for node in nodes:
             node.destroy_node()
         rclpy.try_shutdown()
     return code
