@@ -455,3 +455,42 @@ def test_a_weather_station_offset_leaves_the_error_ciddor_predicts():
     # < 0.05 µm.
     assert offset - calibrated == pytest.approx(expected, abs=5e-8)
     assert expected == pytest.approx(1.66e-6, abs=0.05e-6)
+
+
+def test_the_regression_outside_the_air_of_its_fit_is_flagged_extrapolated():
+    """A polynomial is known only where it was fitted: a reading beyond the range stored with
+    it is reported (0.76 µm off Ciddor at 35 °C for a fit over 14–26 °C, at 10 m)."""
+    calibration = Calibration(index=IndexRegressionCalibration(
+        degree=1, coefficients=(-9.5e-6, 2.7e-5, -4e-7), temperature_range_c=(14.0, 26.0),
+        pressure_range_pa=(98825.0, 103825.0), humidity_range=(0.15, 0.85)))
+    compensator = EnvironmentCompensator(CompensatorParams(index_model='regression'), calibration)
+    with_air(compensator, 0.0, 25.0, 101325.0, 0.5)
+    assert compensator.environment_state(0.0) == {}
+    with_air(compensator, 0.0, 35.0, 101325.0, 0.9)
+    assert compensator.environment_state(0.0) == {'temperature': 'extrapolated',
+                                                  'humidity': 'extrapolated'}
+    # Ciddor has no fitted range; a file without ranges (written before) is not flagged.
+    ciddor = EnvironmentCompensator(CompensatorParams(), calibration)
+    with_air(ciddor, 0.0, 35.0, 101325.0, 0.9)
+    assert ciddor.environment_state(0.0) == {}
+    unknown = EnvironmentCompensator(CompensatorParams(index_model='regression'), Calibration(
+        index=IndexRegressionCalibration(degree=1, coefficients=(-9.5e-6, 2.7e-5, -4e-7))))
+    with_air(unknown, 0.0, 35.0, 101325.0, 0.9)
+    assert unknown.environment_state(0.0) == {}
+    with pytest.raises(ValueError, match=r'temperature_range_c must be empty or \(min, max\)'):
+        IndexRegressionCalibration(degree=1, coefficients=(0.0,) * 3,
+                                   temperature_range_c=(26.0, 14.0))
+
+
+def test_the_index_calibration_records_the_air_it_was_fitted_over():
+    """The readings of the run (sines of ±6 K, ±2500 Pa, ±0.35 about the nominal air) are the
+    fitted range written with the section."""
+    from trackerpose_ros.calibration import index
+
+    result = index.calibrate(load_rig_config(default_config_path()), Calibration(), quick=True)
+    section, readings = result.section, result.data['readings']
+    for bounds, column in ((section.temperature_range_c, 0), (section.pressure_range_pa, 1),
+                           (section.humidity_range, 2)):
+        assert bounds == (readings[:, column].min(), readings[:, column].max())
+    assert section.temperature_range_c == pytest.approx((14.0, 26.0), abs=0.1)
+    assert section.pressure_range_pa == pytest.approx((98825.0, 103825.0), abs=20.0)

@@ -110,10 +110,13 @@ def calibrate(config: Mapping[str, Any], calibration: Calibration, quick: bool =
     keep, paired = interpolated_readings(session.recording.stamps('/env'), readings, stamps)
     fit = fit_regression(paired[keep, 0], paired[keep, 1], paired[keep, 2],
                          spherical[keep, 0], procedure.degree, REFERENCE)
-    section = IndexRegressionCalibration(degree=procedure.degree, reference=REFERENCE,
-                                         coefficients=floats(fit.coefficients),
-                                         coefficient_sigma=floats(fit.coefficient_sigma),
-                                         residual_rms=float(fit.residual_rms))
+    seen = paired[keep]
+    section = IndexRegressionCalibration(
+        degree=procedure.degree, reference=REFERENCE, coefficients=floats(fit.coefficients),
+        coefficient_sigma=floats(fit.coefficient_sigma), residual_rms=float(fit.residual_rms),
+        temperature_range_c=floats((seen[:, 0].min(), seen[:, 0].max())),
+        pressure_range_pa=floats((seen[:, 1].min(), seen[:, 1].max())),
+        humidity_range=floats((seen[:, 2].min(), seen[:, 2].max())))
     deviation = model_deviation(section, procedure)
     summary = (f'degree {procedure.degree}, residual {fit.residual_rms * 1e9:.1f} ppb RMS; '
                f'largest deviation from Ciddor over the range {deviation * 1e9:.1f} ppb')

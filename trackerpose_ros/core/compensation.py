@@ -154,9 +154,21 @@ class IndexRegressionCalibration:
     coefficient_sigma: tuple = param((), 'standard uncertainties of the coefficients',
                                      element=float)
     residual_rms: float = param(0.0, 'relative residual RMS of the fit', '', low=0.0, high=1.0)
+    # The air the fit saw (min, max; empty: not recorded, e.g. a file written before): a
+    # polynomial is only known there (degree 2 beyond it: 0.76 µm off Ciddor at 35 °C, 10 m).
+    temperature_range_c: tuple = param((), 'temperature range of the fit (min, max)', 'degC',
+                                       element=float)
+    pressure_range_pa: tuple = param((), 'pressure range of the fit (min, max)', 'Pa',
+                                     element=float)
+    humidity_range: tuple = param((), 'relative-humidity range of the fit (min, max)', '',
+                                  element=float)
 
     def __post_init__(self) -> None:
         validate(self)
+        for name in ('temperature_range_c', 'pressure_range_pa', 'humidity_range'):
+            bounds = getattr(self, name)
+            if bounds and (len(bounds) != 2 or not bounds[0] <= bounds[1]):
+                raise ValueError(f'{name} must be empty or (min, max), got {list(bounds)}')
         if len(self.coefficients) != term_count(self.degree):
             raise ValueError(f'coefficients must have {term_count(self.degree)} values for '
                              f'degree {self.degree}, got {len(self.coefficients)}')
@@ -409,8 +421,9 @@ class EnvironmentCompensator:
             self._dirty = True
 
     def environment_state(self, stamp_s: float) -> dict[str, str]:
-        """The required readings that are ``'missing'`` (manual value used) or ``'stale'`` (last
-        value kept) at rig time ``stamp_s``; empty when all are fresh."""
+        """The required readings that are ``'missing'`` (manual value used), ``'stale'`` (last
+        value kept) or, with the regression model, ``'extrapolated'`` (outside the air its fit
+        saw) at rig time ``stamp_s``; empty when all are fresh."""
         state = {}
         for quantity in self.required:
             taken = self.reading_stamps_s[quantity]
@@ -418,7 +431,18 @@ class EnvironmentCompensator:
                 state[quantity] = 'missing'
             elif stamp_s - taken > self._params.environment_timeout_s:
                 state[quantity] = 'stale'
+            elif self._outside_fit(quantity):
+                state[quantity] = 'extrapolated'
         return state
+
+    def _outside_fit(self, quantity: str) -> bool:
+        """Whether the regression is applied to a reading of ``quantity`` outside its fit."""
+        if self._params.index_model != 'regression' or quantity not in AIR:
+            return False
+        index = self.calibration.index
+        bounds = {'temperature': index.temperature_range_c, 'pressure': index.pressure_range_pa,
+                  'humidity': index.humidity_range}[quantity]
+        return bool(bounds) and not bounds[0] <= self.readings[quantity] <= bounds[1]
 
     @property
     def factor(self) -> float:

@@ -179,7 +179,8 @@ class EnvironmentCompensatorNode(Node):
             self.get_logger().info('environment readings: all fresh, compensating with them')
             return
         text = ', '.join(f'{q} {s}' for q, s in state.items()) + \
-            ' (missing: manual value used; stale: last value kept)'
+            ' (missing: manual value used; stale: last value kept; extrapolated: outside the ' \
+            "regression's fitted range)"
         self.diagnostics.status(WARN, text)
         if starting and set(state.values()) == {'missing'}:
             # Every rig start: the first points come before the first readings (10 Hz, and
