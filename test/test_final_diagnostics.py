@@ -42,3 +42,6 @@ def test_a_recorded_run_ends_with_every_nodes_final_counters(ros_domain, tmp_pat
                 '/imu_publisher': ('last_trigger_index', TRIGGERS - 1)}
     for node, (key, count) in expected.items():
         assert int(last[node][key]) == count, (node, key, last[node])
+    # The end of the run is no stall: the trigger clock's going away disarms the watchdogs.
+    for node, values in last.items():
+        assert int(values.get('trigger_timeouts', 0)) == 0, (node, values)

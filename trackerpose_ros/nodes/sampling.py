@@ -31,8 +31,9 @@ class TriggerInput:
 
     Off-grid stamps are rejected; repeated or older triggers are counted and skipped; gaps are
     counted as missed triggers. No trigger for ``TRIGGER_TIMEOUT_S`` of wall time after the first
-    (a stalled rig clock) is counted as ``trigger_timeouts`` and raises a WARN alarm on
-    ``/diagnostics`` until triggers come again.
+    while the trigger clock is still there (a stalled rig clock) is counted as
+    ``trigger_timeouts`` and raises a WARN alarm on ``/diagnostics`` until triggers come again;
+    after the trigger clock has gone (the end of a run) it is not.
     """
 
     def __init__(self, node: Node, timing: RigTiming, diagnostics: Diagnostics,
@@ -45,12 +46,14 @@ class TriggerInput:
         node.create_timer(TRIGGER_TIMEOUT_S / 4, self._watch,
                           clock=Clock(clock_type=ClockType.STEADY_TIME))
         # Raw: only the stamp is needed (saves deserialising 1000 messages a second per node).
-        node.create_subscription(TimeReference, '/rig/trigger', self._callback, TRIGGER_QOS,
-                                 raw=True)
+        self._subscription = node.create_subscription(TimeReference, '/rig/trigger',
+                                                      self._callback, TRIGGER_QOS, raw=True)
 
     def _watch(self) -> None:
         if self._last_wall_s is None or 'trigger' in self._diagnostics.alarms:
             return
+        if self._subscription.get_publisher_count() == 0:
+            return  # the trigger clock has ended (or died: the rig reports that), not stalled
         if time.monotonic() - self._last_wall_s > TRIGGER_TIMEOUT_S:
             self._diagnostics.count('trigger_timeouts')
             self._diagnostics.alarm('trigger', f'no trigger for {TRIGGER_TIMEOUT_S:g} s after '

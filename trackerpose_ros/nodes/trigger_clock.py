@@ -14,6 +14,7 @@ import threading
 import time
 
 from rclpy.clock import Clock, ClockType
+from rclpy.duration import Duration
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.subscription import Subscription
@@ -202,7 +203,11 @@ class TriggerClockNode(Node):
         if n_triggers:
             # Publish the final rig time so every node's clock reaches the end of the run.
             self.clock_pub.publish(ClockMsg(clock=time_msg(self.clock.stamp_ns(k))))
-            time.sleep(0.2)  # let reliable deliveries of the last triggers complete
+            # Once the last triggers are delivered, the trigger publisher goes: to the
+            # consumers the run has ended, where a trigger clock still there would have stalled
+            # (nodes.sampling; the process may take longer to end than their 1 s watchdog).
+            self.trigger_pub.wait_for_all_acked(Duration(seconds=1.0))
+            self.destroy_publisher(self.trigger_pub)
             self.done = True
 
     def close(self) -> None:
