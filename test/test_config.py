@@ -325,3 +325,17 @@ def test_a_misspelt_set_parameter_gets_the_closest_declared_names(tmp_path):
                        ('mirror_controller.pid.kp=4', 'pid.kp (did you mean pid.kp_v_per_rad?)')):
         result = rig_dry_run(tmp_path, '--set', item)
         assert result.returncode == 2 and hint in result.stderr, result.stderr
+
+
+def test_a_sensor_rate_that_does_not_divide_the_trigger_rate_is_refused_by_name(tmp_path):
+    """A sensor samples on every n-th trigger: the node refused 300 Hz only once started;
+    --dry-run and config check said ok."""
+    result = rig_dry_run(tmp_path, '--set', 'imu_publisher.rate_hz=300')
+    assert result.returncode == 2
+    assert 'imu_publisher.rate_hz: sensor rate 300 Hz must divide the trigger rate 1000 Hz' \
+        in result.stderr
+    scenario = write(tmp_path / 'slow.yaml', 'encoder_publisher:\n  ros__parameters: '
+                     '{rate_hz: 2000.0}\n')
+    check = config_check(tmp_path, scenario)
+    assert check.returncode == 1 and 'encoder_publisher.rate_hz: sensor rate 2000 Hz' \
+        in check.stdout

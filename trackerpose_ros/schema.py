@@ -165,7 +165,26 @@ def check_config(config: Mapping[str, Any]) -> None:
             continue
         if node not in NODE_GROUPS:
             continue  # nodes without block parameters (user nodes, recorder) are checked by ROS
-        node_parameters(config, node)
+        groups = node_parameters(config, node)
+        sensor = SENSOR_RATES.get(node)
+        if sensor is not None:
+            _check_sensor_rate(node, groups[sensor].rate_hz, groups[RigTiming])
+
+
+# Sensor nodes and the parameter group of their rate, which must divide the trigger rate.
+SENSOR_RATES: dict[str, type] = {'imu_publisher': ImuParams, 'encoder_publisher': EncoderParams,
+                                 'environment_sensors': EnvironmentSensorParams}
+
+
+def _check_sensor_rate(node: str, rate_hz: float, timing: RigTiming) -> None:
+    """:class:`ParameterError` naming ``NODE.rate_hz`` unless the sensor samples on every n-th
+    trigger (what the node would refuse at start-up)."""
+    from trackerpose_ros.core.clock import TriggerClock
+
+    try:
+        TriggerClock(timing).decimation(rate_hz)
+    except ValueError as exc:
+        raise ParameterError(f'{node}.rate_hz: {exc}', node, ['rate_hz']) from None
 
 
 def check_sections(config: Mapping[str, Any]) -> None:
