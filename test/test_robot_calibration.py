@@ -282,8 +282,10 @@ def test_collect_identify_validate_export_round_trip(tmp_path, capsys):
                 '--json', str(stats)) == 0
     assert yaml.safe_load(stats.read_text())['calibrated_vs_tracker']['rms_m'] < 2e-5
     out = tmp_path / 'export'
+    capsys.readouterr()
     assert _cli('export', '--result', str(result), '--data', str(data), '--out-dir',
                 str(out)) == 0
+    printed = capsys.readouterr().out
 
     params = yaml.safe_load((out / 'calibrated_robot.params.yaml').read_text())
     check_config(params)
@@ -300,7 +302,16 @@ def test_collect_identify_validate_export_round_trip(tmp_path, capsys):
     q = procedures.read_data(check).joint_positions_rad
     moved = rc.smr_points(rc.true_vector(exported), q) - rc.smr_points(
         rc.true_vector(loaded.robot), q)
-    assert np.abs(moved).max() < 1e-5  # the emulated robot stays where it was
+    assert np.abs(moved).max() < 1e-5  # the emulated SMR stays where it was
+    # What the SMR points cannot identify (link 6, …) is folded into other parameters: the
+    # true flange and IMU move, and the message says by how much (computed here from the poses).
+    q_data = loaded.joint_positions_rad
+    imu = kin.pose_from_xyz_rpy(ROBOT.flange_to_imu_m, ROBOT.flange_to_imu_rpy_rad)
+    imu_moved_um = 1e6 * max(np.linalg.norm(
+        (kin.flange_pose_tracker(exported, q) @ imu - kin.flange_pose_tracker(loaded.robot, q)
+         @ imu)[:3, 3]) for q in q_data)
+    stated = float(printed.split('IMU ')[1].split(' um')[0])
+    assert stated == pytest.approx(imu_moved_um, abs=0.06) and stated > 1.0, printed
 
     messages = yaml.safe_load((out / 'calibration_data.yaml').read_text())
     assert len(messages) == len(loaded.stamps_s)

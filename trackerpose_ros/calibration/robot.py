@@ -30,7 +30,7 @@ import sys
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 import yaml
@@ -44,7 +44,7 @@ from trackerpose_ros.core.centroid import FpgaCentroid
 from trackerpose_ros.core.compensation import Calibration, CompensatorParams, EnvironmentCompensator
 from trackerpose_ros.core.devices import EncoderDevice, EnvironmentDevice, PsdDevice, TrackerDevice
 from trackerpose_ros.core.encoder import lsb_rad
-from trackerpose_ros.core.kinematics import RobotParams
+from trackerpose_ros.core.kinematics import RobotParams, flange_pose_tracker, pose_from_xyz_rpy
 from trackerpose_ros.core.params import from_mapping, param, to_mapping, validate
 from trackerpose_ros.core.pose_sets import PoseSetParams, pose_problems, random_pose_set, usable
 from trackerpose_ros.core.randomness import block_rng
@@ -345,23 +345,51 @@ def validation_table(robot: RobotParams, calibrated: np.ndarray,
     return table
 
 
+class TruthShift(NamedTuple):
+    """How far the exported file's emulated robot is from the original over the poses: the
+    largest SMR and IMU-origin displacements [m] and flange rotation [rad]."""
+
+    smr_m: float
+    imu_m: float
+    flange_rad: float
+
+    def describe(self) -> str:
+        return (f'SMR {self.smr_m * 1e6:.2f} um, IMU {self.imu_m * 1e6:.1f} um, flange '
+                f'{self.flange_rad * 1e6:.1f} urad')
+
+
+def truth_shift(before: RobotParams, after: RobotParams, q_rad: np.ndarray) -> TruthShift:
+    """:class:`TruthShift` of the emulated (true) robot from ``before`` to ``after``."""
+    def poses(robot: RobotParams) -> tuple[np.ndarray, np.ndarray]:
+        flange = np.array([flange_pose_tracker(robot, q) for q in q_rad])
+        imu = flange @ pose_from_xyz_rpy(robot.flange_to_imu_m, robot.flange_to_imu_rpy_rad)
+        return flange, imu
+    (flange0, imu0), (flange1, imu1) = poses(before), poses(after)
+    turn = Rotation.from_matrix(np.swapaxes(flange0[:, :3, :3], 1, 2) @ flange1[:, :3, :3])
+    smr = np.linalg.norm(smr_points(true_vector(after), q_rad)
+                         - smr_points(true_vector(before), q_rad), axis=1)
+    return TruthShift(float(smr.max()),
+                      float(np.linalg.norm(imu1[:, :3, 3] - imu0[:, :3, 3], axis=1).max()),
+                      float(turn.magnitude().max()))
+
+
 def calibrated_params_document(robot: RobotParams, calibrated: np.ndarray,
-                               names: tuple[str, ...], q_rad: np.ndarray) -> tuple[dict, float]:
+                               names: tuple[str, ...], q_rad: np.ndarray
+                               ) -> tuple[dict, TruthShift]:
     """The ``robot.*`` params-file section with the calibrated values, and the truth shift.
 
     The nominal DH table, base pose and SMR offset become the calibrated ones. In the emulator
     ``error_*`` are rewritten to (true − calibrated) in the calibrated parametrisation
-    (:func:`~trackerpose_ros.core.robot_calibration.equivalent_truth`), so the emulated robot
-    stays the same; the base pose and SMR offset serve belief and truth alike in
-    ``RobotParams``, so the truth moves by their estimation error: returned as the largest
-    displacement [m] of the true SMR over ``q_rad``.
+    (:func:`~trackerpose_ros.core.robot_calibration.equivalent_truth`), so the true SMR stays
+    where it was but for the base pose and SMR offset, which serve belief and truth alike in
+    ``RobotParams`` (their estimation error moves it). What the SMR points cannot identify is
+    folded into other parameters (link 6 into the SMR offset, …): the true flange and IMU then
+    move. All three are returned, over ``q_rad``.
     """
     truth = equivalent_truth(robot, names, q_rad)
     exported = robot_from_vector(robot, calibrated, truth)
-    shift = np.linalg.norm(smr_points(true_vector(exported), q_rad)
-                           - smr_points(true_vector(robot), q_rad), axis=1).max()
     section = {k: v for k, v in to_mapping(exported).items() if k in _ROBOT_KEYS}
-    return {'/**': {'ros__parameters': {'robot': section}}}, float(shift)
+    return {'/**': {'ros__parameters': {'robot': section}}}, truth_shift(robot, exported, q_rad)
 
 
 def _stamp(stamp_s: float) -> dict[str, int]:
@@ -582,8 +610,9 @@ def _export(args: argparse.Namespace) -> int:
     _dump(out / 'calibrated_robot.params.yaml', params, header=(
         '# Calibrated robot kinematics (trackerpose calibrate robot export): a ROS 2 params\n'
         '# file for --params-file, or `trackerpose rig --scenario THIS_FILE`. dh_*, base_*,\n'
-        '# flange_to_smr_m are the identified values; error_* keep the emulated robot\n'
-        f'# (moved by {shift * 1e6:.2f} um at most by the base/SMR estimation error).\n'))
+        '# flange_to_smr_m are the identified values; error_* keep the emulated SMR (moved\n'
+        '# by the base/SMR estimation error); what the SMR cannot identify is folded into\n'
+        f'# other parameters, which moves the true flange and IMU. At most: {shift.describe()}.\n'))
     section = params['/**']['ros__parameters']['robot']
     (out / 'calibrated_robot.set').write_text(''.join(
         f'all.robot.{key}=[{",".join(repr(v) for v in values)}]\n'
@@ -594,8 +623,9 @@ def _export(args: argparse.Namespace) -> int:
     measurements, guesses = export_industrial_calibration(data)
     _dump(out / 'measurements.yaml', measurements)
     _dump(out / 'pose_initial_guesses.yaml', guesses)
-    print(f'wrote {out}/calibrated_robot.params.yaml (emulated truth moved by '
-          f'{shift * 1e6:.2f} um), calibrated_robot.set (trackerpose rig --set $(cat FILE)), '
+    print(f'wrote {out}/calibrated_robot.params.yaml (its emulated robot moved by at most '
+          f'{shift.describe()}: parameters the SMR points cannot identify are folded into '
+          'others), calibrated_robot.set (trackerpose rig --set $(cat FILE)), '
           'calibration_data.yaml, capture_poses.yaml, measurements.yaml, '
           'pose_initial_guesses.yaml')
     return 0
