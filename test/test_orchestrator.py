@@ -772,3 +772,29 @@ def test_a_failing_callback_does_not_stop_the_session(ros_domain, capfd):
         assert 'a bug in a listener' in capfd.readouterr().err
     finally:
         session.close()
+
+
+def test_sigint_on_a_lockstep_run_is_no_lockstep_stall(tmp_path, domain):
+    """Stopped mid-run, the trigger clock stops waiting at once: its wait for outputs of nodes
+    that are stopping too used to run out its 2 s and count a lockstep timeout."""
+    process = subprocess.Popen(
+        [sys.executable, '-m', 'trackerpose_ros.cli', 'rig', '--clock', 'lockstep', '--compose',
+         '--nodes', 'trigger_clock,tracker_head,psd_adc_emulator,fpga_centroid,'
+         'mirror_controller'], stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+        cwd=tmp_path)
+    lines = []
+    try:
+        for line in process.stdout:
+            lines.append(line)
+            if 'lockstep trigger at' in line:  # the trigger clock runs
+                time.sleep(2.0)
+                process.send_signal(signal.SIGINT)
+                break
+        rest, _ = process.communicate(timeout=30)
+    finally:
+        if process.poll() is None:
+            process.kill()
+            process.wait()
+    output = ''.join(lines) + rest
+    assert process.returncode == 130, output[-3000:]
+    assert 'lockstep stall' not in output and 'lockstep_timeouts' not in output, output[-3000:]

@@ -138,8 +138,10 @@ class TriggerClockNode(Node):
         deadline = time.monotonic() + self.params.lockstep_timeout_s
         with self._arrival:
             while not self.barrier.complete(stamp, previous_ns):
+                if self.done:
+                    return  # stopped (SIGINT): the nodes are stopping too, no stall
                 remaining = deadline - time.monotonic()
-                if remaining <= 0 or self.done:
+                if remaining <= 0:
                     self.diagnostics.count('lockstep_timeouts')
                     self.diagnostics.status(WARN, f'lockstep stall at trigger {k}')
                     self.get_logger().warning(
@@ -212,6 +214,8 @@ class TriggerClockNode(Node):
 
     def close(self) -> None:
         self.done = True
+        with self._arrival:
+            self._arrival.notify_all()  # a lockstep wait in progress ends now
         self._thread.join(timeout=2.0)
 
 
