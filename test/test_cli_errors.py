@@ -1,6 +1,9 @@
 """Usage and input errors of the ``trackerpose`` command: one line naming the option or the file,
 exit status 2, the usage of the subcommand concerned, never a traceback."""
 
+import subprocess
+import sys
+
 import pytest
 
 from trackerpose_ros import cli
@@ -154,3 +157,22 @@ def test_help_shows_the_experiment_output_default_and_the_collection_timings(cap
             in collect)
     assert ('--average-s S averaging window of the tracker readings at each pose, in seconds '
             '(default 0.25)') in collect
+
+
+def test_node_help_lists_the_parameters_without_starting_the_node():
+    result = subprocess.run([sys.executable, '-m', 'trackerpose_ros.cli', 'node', 'fpga_centroid',
+                             '--help'], capture_output=True, text=True, timeout=60)
+    assert result.returncode == 0, result.stderr
+    assert result.stdout.startswith('usage: trackerpose node fpga_centroid [--ros-args')
+    assert 'lock_threshold: 0.05  # normalised total signal z below which lock is lost' \
+        in result.stdout
+    assert 'centroid with effective_length' not in result.stdout + result.stderr  # not started
+
+
+def test_output_into_a_closed_pipe_is_no_traceback():
+    """``trackerpose config defaults | head -1``: the reader goes away mid-output."""
+    pipeline = subprocess.run(f'{sys.executable} -m trackerpose_ros.cli config defaults | head -1',
+                              shell=True, capture_output=True, text=True, timeout=60)
+    assert pipeline.stdout.startswith('/**:')
+    assert 'Traceback' not in pipeline.stderr and 'BrokenPipe' not in pipeline.stderr, \
+        pipeline.stderr

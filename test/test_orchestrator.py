@@ -798,3 +798,18 @@ def test_sigint_on_a_lockstep_run_is_no_lockstep_stall(tmp_path, domain):
     output = ''.join(lines) + rest
     assert process.returncode == 130, output[-3000:]
     assert 'lockstep stall' not in output and 'lockstep_timeouts' not in output, output[-3000:]
+
+
+def test_the_end_of_run_problems_are_those_of_this_rigs_nodes_only():
+    """A split rig: the other host's nodes publish on the same /diagnostics; each host lists
+    only its own."""
+    from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+
+    from trackerpose_ros.rig_health import HealthListener
+
+    health = HealthListener(session=None, nodes=['ekf_fusion', 'mirror_controller'])
+    health._on_diagnostics(DiagnosticArray(status=[
+        DiagnosticStatus(level=DiagnosticStatus.WARN, name='/ekf_fusion', message='coasting'),
+        DiagnosticStatus(level=DiagnosticStatus.WARN, name='/imu_publisher', message='late',
+                         values=[KeyValue(key='missed', value='3')])]))
+    assert health.problems() == ['/ekf_fusion: last status WARN "coasting"']

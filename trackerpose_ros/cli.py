@@ -12,6 +12,7 @@ from __future__ import annotations
 import argparse
 import importlib
 import math
+import os
 import sys
 from collections.abc import Callable, Sequence
 
@@ -73,7 +74,16 @@ def _parser() -> tuple[argparse.ArgumentParser, dict[str, argparse.ArgumentParse
 
 
 def run_node(name: str, node_args: Sequence[str]) -> int:
-    """Run node ``name`` in this process, as its console script would."""
+    """Run node ``name`` in this process, as its console script would (``-h``: its usage and
+    parameters instead)."""
+    if node_args[:1] in (['-h'], ['--help']):
+        from trackerpose_ros.schema import render_node
+
+        print(f'usage: trackerpose node {name} [--ros-args [-p NAME:=VALUE]... '
+              f'[--params-file FILE] [-r __node:=NEW_NAME]]\n\n{name}: '
+              f'{node_spec(name).summary}\n\nparameters (default, description, unit; the '
+              f'shared /** ones too: trackerpose config defaults):\n{render_node(name)}', end='')
+        return 0
     module = f'trackerpose_ros.nodes.{name}'
     try:
         main = importlib.import_module(module).main
@@ -102,12 +112,16 @@ def main(argv: Sequence[str] | None = None) -> int:
         # top level only knows -h, so anything before the command is its own.
         culprit = parser if argv[0].startswith('-') else _selected(parser, args)
         culprit.error(f'unrecognized arguments: {" ".join(extras)}')
-    if args.command == 'node':
-        return run_node(args.name, args.node_args)
     try:
+        if args.command == 'node':
+            return run_node(args.name, args.node_args)
         return module.run(args)
     except KeyboardInterrupt:
         return 130
+    except BrokenPipeError:
+        # The reader went away (``| head``): no traceback, and none at the final flush either.
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 141  # as a process killed by SIGPIPE
 
 
 if __name__ == '__main__':

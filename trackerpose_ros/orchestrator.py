@@ -850,7 +850,8 @@ class Rig:
             self.say(f'run directory {self.plan.run_dir}; {network_summary()}')
             if self._session is None:
                 self._session = RosSession()
-            self.health = HealthListener(self._session)
+            self.health = HealthListener(
+                self._session, [n for launch in self.plan.launches for n in launch.nodes])
             self.health.start()
             if self._want_summary:
                 self.counter = TopicCounter(self._session)

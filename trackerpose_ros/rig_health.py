@@ -8,6 +8,7 @@ equals another run with the same seed, so the rig exits with :data:`EXIT_LOCKSTE
 
 from __future__ import annotations
 
+from collections.abc import Iterable
 from typing import Any
 
 from trackerpose_ros.graph import TRIGGER_CLOCK
@@ -18,14 +19,16 @@ LOCKSTEP_TIMEOUTS = 'lockstep_timeouts'  # trigger_clock's counter
 
 
 class HealthListener:
-    """Keeps every node's last ``/diagnostics`` status, on a session's thread.
+    """Keeps the last ``/diagnostics`` status of each of ``nodes`` (those this rig runs, not
+    another host's), on a session's thread.
 
     Reliable, so a node's final status at its stop (``Diagnostics.close``) waits to reach it.
     """
 
-    def __init__(self, session: Any) -> None:
+    def __init__(self, session: Any, nodes: Iterable[str]) -> None:
         self.session = session
         self.checks = Checks()
+        self._names = {f'/{name}' for name in nodes}
         self._subscription = None
 
     def start(self) -> None:
@@ -37,7 +40,11 @@ class HealthListener:
 
         qos = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
         self._subscription = self.session.node.create_subscription(
-            DiagnosticArray, '/diagnostics', self.checks.add_diagnostics, qos)
+            DiagnosticArray, '/diagnostics', self._on_diagnostics, qos)
+
+    def _on_diagnostics(self, msg: Any) -> None:
+        msg.status = [s for s in msg.status if s.name in self._names]
+        self.checks.add_diagnostics(msg)
 
     def stop(self) -> None:
         self.session.call(self._stop)

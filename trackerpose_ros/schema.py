@@ -238,6 +238,15 @@ def _render_group(prefix: str, cls: type, indent: str) -> list[str]:
     return lines
 
 
+def render_node(node: str) -> str:
+    """The parameters of ``node`` with their defaults, units and descriptions (params-file
+    lines)."""
+    lines = []
+    for prefix, cls in NODE_GROUPS.get(node, ()):
+        lines += _render_group(prefix, cls, '  ')
+    return '\n'.join(lines or ['  (none in the rig schema: see its README section)']) + '\n'
+
+
 def render_defaults() -> str:
     """Every parameter of the rig with its default, unit and description, as a params file."""
     lines = [f'{SHARED}:', '  ros__parameters:', '    use_sim_time: true']
