@@ -75,3 +75,15 @@ def test_the_cli_runs_named_experiments_and_refuses_unknown_ones(tmp_path, capsy
     assert (tmp_path / 'psd_linearity.json').exists() and (tmp_path / 'psd_linearity.png').exists()
     assert main(['experiment', 'run', 'no_such_experiment', '--out', str(tmp_path)]) == 2
     assert 'unknown experiment(s): no_such_experiment' in capsys.readouterr().out
+
+
+@pytest.mark.parametrize('quick', [True, False])
+def test_summary_md_says_which_seed_and_whether_the_runs_were_quick(tmp_path, monkeypatch,
+                                                                    quick):
+    result = ExperimentResult({}, [PaperComparison('Table 9', 'q', '1', '1', 'agrees')])
+    monkeypatch.setattr(registry, '_REGISTRY', {})
+    registry.experiment('registry_test_header', 'one row')(lambda out, seed, quick: result)
+    registry.run_all(tmp_path, 7, quick, log=lambda line: None)
+    first = (tmp_path / 'summary.md').read_text().splitlines()[0]
+    assert 'seed 7' in first
+    assert ('--quick' in first) is quick and ('full runs' in first) is not quick

@@ -21,7 +21,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     check = sub.add_parser('check', help='validate rig configs, scenarios or calibration files '
                            'as the rig does before it starts: unknown sections and keys, bad '
                            'values and the calibration file a config names')
-    check.add_argument('files', nargs='+', type=Path)
+    check.add_argument('files', nargs='+', type=Path, metavar='FILE',
+                       help='rig config, scenario or calibration YAML file')
 
 
 def check_file(path: Path) -> str:

@@ -1063,8 +1063,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--config', type=Path, metavar='FILE',
                         help='rig config (default: config/rig.yaml)')
     parser.add_argument('--scenario', metavar='NAME',
-                        help='merge scenarios/NAME.yaml (or a .yaml path) over it')
-    parser.add_argument('--duration', type=float, metavar='S', help='trigger_clock.duration_s')
+                        help='merge config/scenarios/NAME.yaml (or a .yaml path) over it')
+    parser.add_argument('--duration', type=float, metavar='S',
+                        help="trigger_clock.duration_s, > 0 (default: the config's, where 0 runs "
+                             'until SIGINT)')
     parser.add_argument('--clock', choices=('realtime', 'lockstep'), help='trigger_clock.mode')
     parser.add_argument('--pace', type=float, metavar='F',
                         help='with --clock lockstep: never faster than F rig seconds per wall '

@@ -31,7 +31,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     sub = parser.add_subparsers(dest='action', required=True)
     sub.add_parser('list', help='list the experiments')
     run = sub.add_parser('run', help='run named experiments')
-    run.add_argument('names', nargs='+', metavar='NAME')
+    run.add_argument('names', nargs='+', metavar='NAME',
+                     help="experiment names ('trackerpose experiment list' shows them)")
     every = sub.add_parser('all', help='run every experiment and write summary.md')
     carlo = sub.add_parser('montecarlo', help='run one experiment with many seeds and write the '
                            'statistics of its numbers (NAME_montecarlo.json/.md/.png)')

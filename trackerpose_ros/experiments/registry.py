@@ -159,5 +159,9 @@ def run_all(out_dir: Path, seed: int = 42, quick: bool = False,
             log: Callable[[str], None] = print, jobs: int = 1) -> list[dict]:
     """Run every experiment (``jobs`` at a time), then write ``summary.md``."""
     records = run_many(list(experiments()), out_dir, seed, quick, jobs, log)
-    (Path(out_dir) / 'summary.md').write_text(summary_markdown(records))
+    kind = ('--quick: shortened runs for smoke tests, their numbers are not the reference ones'
+            if quick else 'full runs')
+    (Path(out_dir) / 'summary.md').write_text(
+        f'# The paper\'s tables and figures, reproduced (seed {seed}; {kind})\n\n'
+        + summary_markdown(records))
     return records
