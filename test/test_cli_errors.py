@@ -100,7 +100,7 @@ def test_node_arguments_and_help_still_pass_through(capsys, monkeypatch):
     monkeypatch.setattr(cli, 'run_node', lambda name, args: calls.append((name, args)) or 0)
     assert trackerpose(['node', 'tracker_head', '--ros-args', '-p', 'rate_hz:=5']) == 0
     assert calls == [('tracker_head', ['--ros-args', '-p', 'rate_hz:=5'])]
-    assert _help(capsys).startswith('usage: trackerpose [-h] COMMAND ...')
+    assert _help(capsys).startswith('usage: trackerpose [-h] [--version] COMMAND ...')
     assert _help(capsys, 'rig').startswith('usage: trackerpose rig [-h]')
     assert _help(capsys, 'bag', 'info').startswith('usage: trackerpose bag info [-h]')
 
@@ -147,7 +147,7 @@ def test_collect_refuses_timings_outside_their_range(capsys):
 
 def test_help_shows_the_experiment_output_default_and_the_collection_timings(capsys):
     run = ' '.join(_help(capsys, 'experiment', 'run').split())
-    assert ('--out DIR output directory, a PNG and a JSON per experiment (default: '
+    assert ('--out DIR output directory: a PNG and a JSON per experiment (default: '
             'out/experiments in the current directory)') in run
     collect = ' '.join(_help(capsys, 'calibrate', 'robot', 'collect').split())
     assert ('--move-s S time to move to each pose, nothing measured (the robot jumps: this '
@@ -176,3 +176,12 @@ def test_output_into_a_closed_pipe_is_no_traceback():
     assert pipeline.stdout.startswith('/**:')
     assert 'Traceback' not in pipeline.stderr and 'BrokenPipe' not in pipeline.stderr, \
         pipeline.stderr
+
+
+def test_version_is_the_package_version(capsys):
+    from importlib.metadata import version
+
+    with pytest.raises(SystemExit) as exit_info:
+        trackerpose(['--version'])
+    assert exit_info.value.code == 0
+    assert capsys.readouterr().out.strip() == f'trackerpose_ros {version("trackerpose_ros")}'

@@ -339,3 +339,25 @@ def test_a_sensor_rate_that_does_not_divide_the_trigger_rate_is_refused_by_name(
     check = config_check(tmp_path, scenario)
     assert check.returncode == 1 and 'encoder_publisher.rate_hz: sensor rate 2000 Hz' \
         in check.stdout
+
+
+def test_a_trajectory_beyond_the_joint_limits_is_refused_before_the_run(tmp_path):
+    """The robot used to run past its limits silently."""
+    result = rig_dry_run(tmp_path, '--set', 'all.robot.joint_upper_rad=[1,1,1,1,1,1]')
+    assert result.returncode == 2
+    assert 'trajectory: joint 3 swings over [0.46, 1.36] rad' in result.stderr
+    assert "--set 'all.robot.joint_upper_rad=[1,1,1,1,1,1]'" in result.stderr
+
+
+def test_the_joint_range_bounds_the_sampled_trajectory():
+    import numpy as np
+
+    from trackerpose_ros.core.trajectory import TrajectoryParams, joint_range_rad, joint_trajectory
+
+    params = TrajectoryParams(frequency_hz=(0.1, 0.15, 0.15, 0.15, 0.0, 0.23))  # joint 5 held
+    low, high = joint_range_rad(params)
+    q, _, _ = joint_trajectory(params, np.arange(0.0, 200.0, 0.005))
+    assert np.all(q >= low - 1e-12) and np.all(q <= high + 1e-12)
+    # Reached: the sines sweep their whole amplitude, the held joint its one value.
+    np.testing.assert_allclose(q.min(axis=0), low, atol=1e-4)
+    np.testing.assert_allclose(q.max(axis=0), high, atol=1e-4)

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import importlib.metadata
 import math
 import os
 import sys
@@ -58,9 +59,18 @@ def _selected(parser: argparse.ArgumentParser,
     return parser
 
 
+def _version() -> str:
+    """The installed package's version (a source tree on ``PYTHONPATH`` has none)."""
+    try:
+        return importlib.metadata.version('trackerpose_ros')
+    except importlib.metadata.PackageNotFoundError:
+        return 'unknown (not installed)'
+
+
 def _parser() -> tuple[argparse.ArgumentParser, dict[str, argparse.ArgumentParser]]:
     parser = argparse.ArgumentParser(
         prog='trackerpose', description='Laser-tracker robot-pose rig emulator (ROS 2).')
+    parser.add_argument('--version', action='version', version=f'trackerpose_ros {_version()}')
     sub = parser.add_subparsers(dest='command', metavar='COMMAND', required=True)
     parsers = {name: sub.add_parser(name, help=text, description=text)
                for name, (_, text) in COMMANDS.items()}

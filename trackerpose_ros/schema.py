@@ -169,11 +169,34 @@ def check_config(config: Mapping[str, Any]) -> None:
         sensor = SENSOR_RATES.get(node)
         if sensor is not None:
             _check_sensor_rate(node, groups[sensor].rate_hz, groups[RigTiming])
+        if TrajectoryParams in groups and RobotParams in groups:
+            _check_joint_limits(config, node, groups[TrajectoryParams], groups[RobotParams])
 
 
 # Sensor nodes and the parameter group of their rate, which must divide the trigger rate.
 SENSOR_RATES: dict[str, type] = {'imu_publisher': ImuParams, 'encoder_publisher': EncoderParams,
                                  'environment_sensors': EnvironmentSensorParams}
+
+
+def _check_joint_limits(config: Mapping[str, Any], node: str, trajectory: TrajectoryParams,
+                        robot: RobotParams) -> None:
+    """:class:`ParameterError` if the trajectory takes a joint beyond the robot's limits (the
+    robot would run past them silently)."""
+    from trackerpose_ros.core.trajectory import joint_range_rad
+
+    low, high = joint_range_rad(trajectory)
+    for i, (q_low, q_high, limit_low, limit_high) in enumerate(zip(
+            low.tolist(), high.tolist(), robot.joint_lower_rad, robot.joint_upper_rad,
+            strict=True)):
+        if q_low < limit_low or q_high > limit_high:
+            section = node if {'trajectory', 'robot'} & set(
+                config.get(node, {}).get('ros__parameters', {})) else SHARED
+            raise ParameterError(
+                f'trajectory: joint {i + 1} swings over [{q_low:.4g}, {q_high:.4g}] rad '
+                f'(q_center_rad ± q_amplitude_rad), beyond robot.joint_lower_rad / '
+                f'joint_upper_rad [{limit_low:.4g}, {limit_high:.4g}]', section,
+                ['trajectory.q_center_rad', 'trajectory.q_amplitude_rad',
+                 'robot.joint_lower_rad', 'robot.joint_upper_rad'])
 
 
 def _check_sensor_rate(node: str, rate_hz: float, timing: RigTiming) -> None:

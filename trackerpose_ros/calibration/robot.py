@@ -522,17 +522,22 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     identify_p.add_argument('--out', type=Path, required=True, help='result file to write')
     identify_p.add_argument('--estimate', help='comma-separated parameters (default: automatic)')
     identify_p.add_argument('--fix', help='comma-separated parameters to hold at nominal')
-    identify_p.add_argument('--prior-length-m', type=float, default=0.0)
-    identify_p.add_argument('--prior-angle-rad', type=float, default=0.0)
+    identify_p.add_argument('--prior-length-m', type=float, default=0.0, metavar='M',
+                            help='prior σ of every length offset from nominal [m] (default 0: '
+                                 'no prior)')
+    identify_p.add_argument('--prior-angle-rad', type=float, default=0.0, metavar='RAD',
+                            help='prior σ of every angle offset from nominal [rad] (default 0: '
+                                 'no prior)')
     check = sub.add_parser('validate', help='nominal vs calibrated on another data set')
-    check.add_argument('--result', type=Path, required=True)
+    check.add_argument('--result', type=Path, required=True, help="identify's result file")
     check.add_argument('--data', type=Path, required=True, help='validation collection file')
     check.add_argument('--json', type=Path, help='also write the statistics here')
     export = sub.add_parser('export', help='params file + robot_calibration and '
                             'industrial_calibration data')
-    export.add_argument('--result', type=Path, required=True)
+    export.add_argument('--result', type=Path, required=True, help="identify's result file")
     export.add_argument('--data', type=Path, required=True, help='collection file')
-    export.add_argument('--out-dir', type=Path, required=True)
+    export.add_argument('--out-dir', type=Path, required=True, metavar='DIR',
+                        help='folder for the params file and the data files (created)')
 
 
 def _collect(args: argparse.Namespace) -> int:

@@ -53,6 +53,17 @@ class TrajectoryParams:
         validate(self)
 
 
+def joint_range_rad(params: TrajectoryParams) -> tuple[np.ndarray, np.ndarray]:
+    """The least and greatest angle [rad] of each joint over a run (6,) each: center ± amplitude
+    for a moving joint (the sine reaches both once the ramp is done), center to
+    ``center + amplitude · sin(phase)`` for one at zero frequency."""
+    center, amplitude, omega, phase = _arrays(params)
+    held = amplitude * np.sin(phase)
+    moving = omega > 0.0
+    return (np.where(moving, center - amplitude, center + np.minimum(held, 0.0)),
+            np.where(moving, center + amplitude, center + np.maximum(held, 0.0)))
+
+
 def amplitude_envelope(tau_s: np.ndarray, ramp_s: float) -> tuple[np.ndarray, np.ndarray,
                                                                    np.ndarray]:
     """Quintic smoothstep ``s`` and its first two time derivatives at ``tau_s``."""

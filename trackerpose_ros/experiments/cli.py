@@ -50,10 +50,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         p.add_argument('--seed', type=bounded(int, 0), default=42,
                        help='master seed of every random source, >= 0 (default %(default)s; '
                             "'experiment montecarlo' takes --seeds instead)")
-    for p in (run, every, carlo):
+    for p, what in ((run, 'a PNG and a JSON per experiment'),
+                    (every, 'a PNG and a JSON per experiment, and summary.md'),
+                    (carlo, 'NAME/seed_S/ per seed, and NAME_montecarlo.json / .md / .png')):
         p.add_argument('--out', type=Path, default=Path('out/experiments'), metavar='DIR',
-                       help='output directory, a PNG and a JSON per experiment (default: '
-                            '%(default)s in the current directory)')
+                       help=f'output directory: {what} (default: %(default)s in the current '
+                            'directory)')
         p.add_argument('--quick', action='store_true', help='shorter runs (for smoke tests)')
 
 
