@@ -36,11 +36,11 @@ class HealthListener:
 
     def _start(self) -> None:
         from diagnostic_msgs.msg import DiagnosticArray
-        from rclpy.qos import QoSProfile, ReliabilityPolicy
 
-        qos = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
+        from trackerpose_ros.nodes.qos import STATUS_QOS
+
         self._subscription = self.session.node.create_subscription(
-            DiagnosticArray, '/diagnostics', self._on_diagnostics, qos)
+            DiagnosticArray, '/diagnostics', self._on_diagnostics, STATUS_QOS)
 
     def _on_diagnostics(self, msg: Any) -> None:
         msg.status = [s for s in msg.status if s.name in self._names]

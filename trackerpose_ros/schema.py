@@ -8,7 +8,6 @@ known) and ``trackerpose config defaults`` (render every parameter with its unit
 from __future__ import annotations
 
 import dataclasses
-import difflib
 from collections.abc import Collection, Mapping
 from typing import Any
 
@@ -30,7 +29,7 @@ from trackerpose_ros.core.lqr import LqrParams
 from trackerpose_ros.core.mirror_control import MirrorControlParams
 from trackerpose_ros.core.obstacles import ObstacleParams
 from trackerpose_ros.core.occlusion import OcclusionParams
-from trackerpose_ros.core.params import from_mapping
+from trackerpose_ros.core.params import closest_names, from_mapping
 from trackerpose_ros.core.pid import PidParams
 from trackerpose_ros.core.point_uncertainty import PointUncertaintyParams
 from trackerpose_ros.core.psd import PsdParams
@@ -139,8 +138,7 @@ def node_parameters(config: Mapping[str, Any], node: str) -> dict[type, Any]:
         declared = [prefix + f.name for prefix, cls in groups for f in dataclasses.fields(cls)]
         named = []
         for name in sorted(unknown_own):
-            close = difflib.get_close_matches(name, declared, n=3) or [
-                d for d in declared if d.startswith(name)][:3]
+            close = closest_names(name, declared)
             named.append(f'{name} (did you mean {" or ".join(close)}?)' if close else name)
         raise ParameterError(f'unknown parameter(s) of {node}: {", ".join(named)}', node,
                              unknown_own)
@@ -160,6 +158,7 @@ def check_config(config: Mapping[str, Any]) -> None:
                              SHARED, unknown)
     for (prefix, cls), values in assigned.items():
         _build(cls, prefix, values, SHARED, ())
+    motions: set[tuple[TrajectoryParams, RobotParams]] = set()  # each checked once
     for node in config:
         if node == SHARED:
             continue
@@ -169,8 +168,10 @@ def check_config(config: Mapping[str, Any]) -> None:
         sensor = SENSOR_RATES.get(node)
         if sensor is not None:
             _check_sensor_rate(node, groups[sensor].rate_hz, groups[RigTiming])
-        if TrajectoryParams in groups and RobotParams in groups:
-            _check_joint_limits(config, node, groups[TrajectoryParams], groups[RobotParams])
+        motion = (groups.get(TrajectoryParams), groups.get(RobotParams))
+        if None not in motion and motion not in motions:
+            motions.add(motion)
+            _check_joint_limits(config, node, *motion)
 
 
 # Sensor nodes and the parameter group of their rate, which must divide the trigger rate.
@@ -218,7 +219,7 @@ def check_sections(config: Mapping[str, Any]) -> None:
     for name, section in config.items():
         if name == SHARED or name in NODE_NAMES or 'command' in (section or {}):
             continue
-        close = difflib.get_close_matches(name, NODE_NAMES, n=1)
+        close = closest_names(name, NODE_NAMES, n=1)
         hint = f'; did you mean {close[0]}?' if close else ''
         raise ParameterError(f'section {name!r} is not a rig node and has no command{hint} (a '
                              'node of your own needs "command:", or --remote if it runs '

@@ -413,12 +413,11 @@ class EnvironmentCompensator:
             self._apply_reading(quantity, taken_s, value)
 
     def _apply_reading(self, quantity: str, stamp_s: float, value: float) -> None:
-        if self.reading_stamps_s[quantity] is None:
-            self._sigma_factor = None  # no longer the manual value's uncertainty
-        self.reading_stamps_s[quantity] = stamp_s
-        if value != self.readings[quantity]:
+        # A first reading changes the air even if it equals the manual value: it is measured now.
+        if value != self.readings[quantity] or self.reading_stamps_s[quantity] is None:
             self.readings[quantity] = value
             self._dirty = True
+        self.reading_stamps_s[quantity] = stamp_s
 
     def environment_state(self, stamp_s: float) -> dict[str, str]:
         """The required readings that are ``'missing'`` (manual value used), ``'stale'`` (last
@@ -457,6 +456,14 @@ class EnvironmentCompensator:
         if self._dirty:
             self._refresh()
         return self._applied[2]
+
+    @property
+    def unapplied_ppm(self) -> float | None:
+        """With ``read_only``, the readings' index against the applied manual one [ppm]
+        (``None`` with another weather monitor)."""
+        if self._params.weather_monitor != 'read_only':
+            return None
+        return (self.reading_index / self.index - 1.0) * 1e6
 
     @property
     def reading_index(self) -> float:

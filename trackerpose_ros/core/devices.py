@@ -139,10 +139,9 @@ class TrackerDevice:
         self._smr_in_flange_m = np.asarray(scenario.params.robot.flange_to_smr_m, dtype=float)
         self._last_taken_s: float | None = None
         self._orientation: tuple[float, np.ndarray | None] | None = None
-        # The refractive index of the last air state (Ciddor costs ~40 µs; the air changes
-        # slowly or not at all, and an equal state gives the equal index).
-        self._index_of: tuple[tuple[float, ...], float] | None = None
-        self._group_index_of: tuple[tuple[float, ...], float] | None = None
+        # The phase and group indices of the last air state (Ciddor costs ~40 µs; the air
+        # changes slowly or not at all, and an equal state gives the equal indices).
+        self._indices_of: tuple[tuple[float, ...], float, float] | None = None
 
     def _smr_axis(self, tau_s: float, target_m: np.ndarray) -> np.ndarray:
         """Direction the SMR opening faces in ``tracker``, its orientation sampled every
@@ -157,6 +156,17 @@ class TrackerDevice:
             axis = None if nest else pose[:3, :3] @ self._smr_axis_flange
             held = self._orientation = (tau_s, axis)
         return -target_m if held[1] is None else held[1]
+
+    def _indices(self, air: AirState) -> tuple[float, float]:
+        """Ciddor's phase index of ``air`` and, for an ``adm`` tracker (the only reader of the
+        group path), its group index (NaN otherwise)."""
+        key = (air.temperature_c, air.pressure_pa, air.relative_humidity, air.co2_ppm)
+        if self._indices_of is None or self._indices_of[0] != key:
+            wavelength_m = self.head_params.wavelength_vac_m
+            group = float(ciddor_group_index(wavelength_m, *key)) \
+                if self.meter.params.mode == 'adm' else math.nan
+            self._indices_of = (key, float(ciddor_index(wavelength_m, *key)), group)
+        return self._indices_of[1], self._indices_of[2]
 
     def _take(self, tau_s: float) -> bool:
         """Whether the trigger at ``tau_s`` keeps the minimum interval (then it is taken)."""
@@ -176,18 +186,9 @@ class TrackerDevice:
             else:
                 self.head.point_ideal(target_az, target_el, dt_s)
         air = self.scenario.air(tau_s)
-        key = (air.temperature_c, air.pressure_pa, air.relative_humidity, air.co2_ppm)
-        if self._index_of is None or self._index_of[0] != key:
-            self._index_of = (key, float(ciddor_index(self.head_params.wavelength_vac_m, *key)))
-        index = self._index_of[1]
+        index, group_index = self._indices(air)
         n0 = self.mode.nominal_refractive_index
-        group_distance_m = math.nan
-        if self.meter.params.mode == 'adm':
-            if self._group_index_of is None or self._group_index_of[0] != key:
-                self._group_index_of = (key, float(ciddor_group_index(
-                    self.head_params.wavelength_vac_m, *key)))
-            group_distance_m = (float(distance_m) * self._group_index_of[1]
-                                / self.mode.nominal_group_index)
+        group_distance_m = float(distance_m) * group_index / self.mode.nominal_group_index
         bias_rad = self.scenario.errors.encoder_bias_rad
         drift_m = 0.0
         if self.warmup_params.drifting:

@@ -13,6 +13,7 @@ No ROS imports here.
 from __future__ import annotations
 
 import dataclasses
+import difflib
 import math
 from collections.abc import Mapping, Sequence
 from typing import Any
@@ -20,6 +21,13 @@ from typing import Any
 import numpy as np
 
 _MISSING = dataclasses.MISSING
+
+
+def closest_names(name: str, candidates: Sequence[str], n: int = 3) -> list[str]:
+    """Up to ``n`` of ``candidates`` a misspelt ``name`` most likely meant: the close matches
+    (``difflib``), else those that ``name`` begins (``pid.kp`` → ``pid.kp_v_per_rad``)."""
+    return difflib.get_close_matches(name, candidates, n=n) or [
+        c for c in candidates if c.startswith(name)][:n]
 
 
 def param(default: Any, description: str, unit: str = '', low: float | None = None,

@@ -186,9 +186,8 @@ def within_validity(temperature_c: np.ndarray, pressure_pa: np.ndarray,
     return ok if np.ndim(ok) else bool(ok)
 
 
-# CONTRACT.md "Refractive index": the index the raw distance assumes.
-NOMINAL_REFRACTIVE_INDEX = float(ciddor_index(HENE_VACUUM_WAVELENGTH_M, 20.0, 101325.0, 0.5,
-                                              450.0))
-# The group index an ADM's raw distance assumes: the same nominal air (CONTRACT.md).
-NOMINAL_GROUP_INDEX = float(ciddor_group_index(HENE_VACUUM_WAVELENGTH_M, 20.0, 101325.0, 0.5,
-                                               450.0))
+# CONTRACT.md "Refractive index": the nominal air (T [°C], p [Pa], RH, CO2 [µmol/mol]), and the
+# phase index the raw distance assumes in it; an ADM's raw distance assumes its group index.
+NOMINAL_AIR = (20.0, 101325.0, 0.5, 450.0)
+NOMINAL_REFRACTIVE_INDEX = float(ciddor_index(HENE_VACUUM_WAVELENGTH_M, *NOMINAL_AIR))
+NOMINAL_GROUP_INDEX = float(ciddor_group_index(HENE_VACUUM_WAVELENGTH_M, *NOMINAL_AIR))

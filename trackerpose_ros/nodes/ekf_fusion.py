@@ -30,8 +30,8 @@ from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 from sensor_msgs.msg import Imu, JointState
 
-from trackerpose_ros.core.clock import NS_PER_S, RigTiming, TriggerClock
-from trackerpose_ros.core.ekf import EkfParams, sensor_timeout_s
+from trackerpose_ros.core.clock import RigTiming, TriggerClock
+from trackerpose_ros.core.ekf import EkfParams
 from trackerpose_ros.core.fusion_history import SENSORS
 from trackerpose_ros.core.kinematics import RobotParams
 from trackerpose_ros.core.tracker_status import SampleStatus
@@ -76,10 +76,6 @@ class EkfFusionNode(Node):
         self.front = FusionFrontEnd(params, robot, timing, output)
         self.clock = TriggerClock(timing)
         self.cpu_s = {'sum': 0.0, 'max': 0.0, 'calls': 0}
-        # Tracker points fused so far, and the arrival time [ns] at which the last one was: the
-        # tracker's NO_TARGET statuses keep it alive for the filter, not for the diagnostics.
-        self._points_fused = 0
-        self._point_fused_ns: int | None = None
         self.diagnostics = Diagnostics(self, 'ekf_fusion', refresh=self._report)
         self.publisher = self.create_publisher(Odometry, '/fusion/odom', STREAM_QOS)
         self.msg = Odometry()  # refilled per estimate (building one costs ~100 µs)
@@ -172,23 +168,12 @@ class EkfFusionNode(Node):
                                             e.velocity_mps, e.angular_velocity_radps,
                                             e.pose_covariance, e.twist_covariance,
                                             out=self.msg))
-        fused = self.front.history.stats.sensors['tracker'].fused
-        if fused != self._points_fused:
-            self._points_fused, self._point_fused_ns = fused, self.front.now_ns
         spent = time.thread_time() - start
         self.cpu_s['sum'] += spent
         self.cpu_s['max'] = max(self.cpu_s['max'], spent)
         self.cpu_s['calls'] += 1
 
     # -- diagnostics ------------------------------------------------------------------------
-    def _silent_s(self, sensor: str) -> float:
-        """Trigger time since ``sensor`` last delivered [s]; for the tracker, since its last
-        fused point (a sample without a point is no news of the SMR); ``inf``: never."""
-        if sensor != 'tracker':
-            return self.front.silent_s(sensor)
-        last, now = self._point_fused_ns, self.front.now_ns
-        return math.inf if last is None or now is None else (now - last) / NS_PER_S
-
     def _report(self) -> None:
         """Bring the values and the status up to date (called right before each publication)."""
         front, d = self.front, self.diagnostics
@@ -203,7 +188,7 @@ class EkfFusionNode(Node):
                 d.set(f'{name}.nis_mean', f'{s.nis_mean:.3f}')
             d.set(f'{name}.latency_mean_ms', f'{1e3 * link.latency_mean_s:.3f}')
             d.set(f'{name}.latency_max_ms', f'{1e3 * link.latency_max_s:.3f}')
-            d.set(f'{name}.silent_s', f'{self._silent_s(name):.3f}')
+            d.set(f'{name}.silent_s', f'{front.silent_s(name):.3f}')
         for key in ('rewinds', 'replayed', 'outputs'):
             d.set(key, getattr(stats, key))
         d.set('placeholders', front.placeholders)
@@ -213,8 +198,7 @@ class EkfFusionNode(Node):
         d.set('cpu_per_callback_mean_us', f'{1e6 * self.cpu_s["sum"] / calls:.1f}' if calls
               else 'nan')
         d.set('cpu_per_callback_max_us', f'{1e6 * self.cpu_s["max"]:.1f}')
-        silent = [name for name in SENSORS
-                  if self._silent_s(name) > sensor_timeout_s(front.params, name)]
+        silent = front.timed_out()
         if not front.history.initialised:
             d.status(WARN, 'waiting for a tracker point, an IMU and an encoder sample')
         elif silent:
@@ -222,7 +206,7 @@ class EkfFusionNode(Node):
                      + (' (coasting)' if 'tracker' in silent else ''))
         else:
             d.status(OK, 'fusing')
-        if silent and not math.isinf(self._silent_s(silent[0])):
+        if silent and not math.isinf(front.silent_s(silent[0])):
             self.get_logger().warning(d.message, throttle_duration_sec=5.0)
 
 

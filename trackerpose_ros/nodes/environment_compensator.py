@@ -162,10 +162,9 @@ class EnvironmentCompensatorNode(Node):
             self._report(state)
 
     def _read_only_gap(self) -> str | None:
-        """The readings' index against the applied manual one [ppm, text], ``read_only`` only."""
-        if self.compensator.params.weather_monitor != 'read_only':
-            return None
-        return f'{(self.compensator.reading_index / self.compensator.index - 1.0) * 1e6:+.2f}'
+        """:attr:`EnvironmentCompensator.unapplied_ppm` as reported (``read_only`` only)."""
+        gap_ppm = self.compensator.unapplied_ppm
+        return None if gap_ppm is None else f'{gap_ppm:+.2f}'
 
     def _report(self, state: dict[str, str]) -> None:
         starting = self.state is None
@@ -189,7 +188,6 @@ class EnvironmentCompensatorNode(Node):
                                    'manual values until they arrive')
             return
         self.get_logger().warning(f'environment readings: {text}')
-
 
     def _report_read_only(self, gap_ppm: str) -> None:
         """Fresh readings that ``read_only`` does not apply: the gap between the readings' index

@@ -10,13 +10,14 @@ are skipped: they hold what several nodes share and each takes what it declares.
 
 from __future__ import annotations
 
-import difflib
 from collections.abc import Iterable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
 import yaml
 from rclpy.node import Node
+
+from trackerpose_ros.core.params import closest_names
 
 PARAMETER_FLAGS = ('-p', '--param')
 PARAMS_FILE_FLAG = '--params-file'
@@ -93,7 +94,7 @@ def undeclared_overrides(argv: Sequence[str], nodes: Iterable[Node]) -> list[str
 
 def _describe(name: str, nodes: list[Node]) -> str:
     declared = sorted({p for node in nodes for p in node.list_parameters([], 0).names})
-    close = difflib.get_close_matches(name, declared, n=3)
+    close = closest_names(name, declared)
     who = ', '.join(node.get_name() for node in nodes)
     hint = f'; did you mean {" or ".join(close)}?' if close else ''
     return f'unknown parameter {name}: {who} declares no such parameter{hint}'

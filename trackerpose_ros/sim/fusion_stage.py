@@ -181,6 +181,10 @@ class FusionFrontEnd:
         self.history = FusionHistory(self.ekf, self.clock.t0_ns)
         self.links = {name: LinkStats() for name in SENSORS}
         self.now_ns: int | None = None
+        # Tracker points fused so far and when the last was (arrival clock): the tracker's
+        # samples without a point (NO_TARGET) are no news of the SMR.
+        self._points_fused = 0
+        self._point_fused_ns: int | None = None
         self.published_ns: int | None = None
         self.placeholders = 0
         self.superseded = 0
@@ -231,8 +235,9 @@ class FusionFrontEnd:
 
     # -- state ------------------------------------------------------------------------------
     def silent_s(self, sensor: str) -> float:
-        """Trigger time since ``sensor`` last delivered [s] (``inf`` if never)."""
-        last = self.links[sensor].last_arrival_ns
+        """Trigger time since ``sensor`` last delivered [s]; for the tracker, since its last
+        fused point (``inf``: never)."""
+        last = self._point_fused_ns if sensor == 'tracker' else self.links[sensor].last_arrival_ns
         return math.inf if last is None or self.now_ns is None else (self.now_ns - last) / NS_PER_S
 
     def timed_out(self) -> list[str]:
@@ -261,6 +266,9 @@ class FusionFrontEnd:
     def _fresh(self, estimates: list[SmrEstimate]) -> list[SmrEstimate]:
         """The history's estimates not handed out yet (as placeholders), each preceded by the
         placeholders of due instants before it (before the filter's start)."""
+        fused = self.history.stats.sensors['tracker'].fused
+        if fused != self._points_fused:
+            self._points_fused, self._point_fused_ns = fused, self.now_ns
         out = []
         for estimate in estimates:
             while self._due and self._due[0] <= estimate.stamp_ns:
