@@ -5,10 +5,12 @@ normal run used to end with a false 'rig clock stalled?' WARN in each consumer).
 import time
 
 import pytest
+from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import TimeReference
 
 from trackerpose_ros.nodes.convert import time_msg
 from trackerpose_ros.nodes.qos import TRIGGER_QOS
+from trackerpose_ros.nodes.sampling import TRIGGER_TIMEOUT_S
 
 pytestmark = pytest.mark.integration
 
@@ -62,3 +64,68 @@ def test_a_gone_trigger_clock_is_the_end_of_a_run_not_a_stall(rig, probe, ros_se
                      what='two more statuses')
     timeouts, message = imu_status(probe)
     assert timeouts == 1 and 'stalled' not in message, message
+
+
+def test_rig_time_past_the_last_trigger_is_the_end_of_a_run(rig, probe, ros_session):
+    """The trigger clock's final /clock (one period past its last trigger) tells the end of a
+    run even while its publisher is still seen: a publisher's going took over 0.75 s to reach
+    another process now and then, and the end of a normal run was counted as a stall (CI)."""
+    probe.subscribe('/diagnostics')
+    probe.subscribe('/imu/data')
+    rig(nodes=['imu_publisher'])
+    trigger_pub = ros_session.call(ros_session.node.create_publisher, TimeReference,
+                                   '/rig/trigger', TRIGGER_QOS)
+    clock_pub = ros_session.call(ros_session.node.create_publisher, Clock, '/clock', 10)
+    probe.wait_until(lambda: trigger_pub.get_subscription_count() > 0
+                     and clock_pub.get_subscription_count() > 0, timeout_s=30.0,
+                     what='imu_publisher subscribed to /rig/trigger and /clock')
+    k = 0
+
+    def trigger() -> None:
+        """Trigger ``k`` with the rig time at it, as the trigger clock publishes them."""
+        nonlocal k
+        stamp = time_msg(T0_NS + k * PERIOD_NS)
+        ros_session.call(clock_pub.publish, Clock(clock=stamp))
+        msg = TimeReference(time_ref=stamp, source='fpga_trigger')
+        msg.header.stamp = stamp
+        ros_session.call(trigger_pub.publish, msg)
+        k += 1
+
+    for _ in range(4):
+        trigger()
+    probe.wait_for('/imu/data', 2, timeout_s=10.0)
+    # Stalled: the rig time stays at the last trigger.
+    time.sleep(1.6)
+    probe.wait_until(lambda: imu_status(probe)[0] == 1, timeout_s=5.0,
+                     what='the stall with the rig time at the last trigger counted')
+    trigger()
+    trigger()
+    probe.wait_until(lambda: 'stalled' not in imu_status(probe)[1], timeout_s=5.0,
+                     what='the stall alarm cleared by the next trigger')
+    # The end: the rig time one period past the last trigger, the publisher still there.
+    ros_session.call(clock_pub.publish, Clock(clock=time_msg(T0_NS + k * PERIOD_NS)))
+    time.sleep(1.6)
+    seen = len(probe.messages('/diagnostics'))
+    probe.wait_until(lambda: len(probe.messages('/diagnostics')) > seen + 1, timeout_s=5.0,
+                     what='two more statuses')
+    timeouts, message = imu_status(probe)
+    assert timeouts == 1 and 'stalled' not in message, message
+
+
+def test_the_trigger_clock_goes_well_inside_the_stall_watchdog_after_its_last_trigger(
+        rig, probe, ros_session):
+    """The consumers count a silence over ``TRIGGER_TIMEOUT_S`` with the trigger publisher still
+    there as a stall. Before, the trigger clock waited a full 1 s for acknowledgements (which
+    these Fast DDS wheels send only on a heartbeat) before it went: the two raced, and now and
+    then a consumer of a normal run counted a stall (seen in CI: robot_motion)."""
+    triggers = 300
+    probe.subscribe('/rig/trigger')
+    rig(nodes=['trigger_clock', 'imu_publisher'], clock='realtime', duration_s=triggers / 1000)
+    probe.wait_for('/rig/trigger', triggers, timeout_s=30.0)
+    last_trigger_s = time.monotonic()
+    while ros_session.call(ros_session.node.count_publishers, '/rig/trigger'):
+        assert time.monotonic() - last_trigger_s < 10.0, 'the trigger publisher never went'
+        time.sleep(0.01)
+    gone_after_s = time.monotonic() - last_trigger_s
+    # Half the watchdog: the consumers' own discovery of the publisher's going takes the rest.
+    assert gone_after_s < TRIGGER_TIMEOUT_S / 2, gone_after_s

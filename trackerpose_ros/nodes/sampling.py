@@ -31,17 +31,20 @@ class TriggerInput:
 
     Off-grid stamps are rejected; repeated or older triggers are counted and skipped; gaps are
     counted as missed triggers. No trigger for ``TRIGGER_TIMEOUT_S`` of wall time after the first
-    while the trigger clock is still there (a stalled rig clock) is counted as
-    ``trigger_timeouts`` and raises a WARN alarm on ``/diagnostics`` until triggers come again;
-    after the trigger clock has gone (the end of a run) it is not.
+    (a stalled rig clock) is counted as ``trigger_timeouts`` and raises a WARN alarm on
+    ``/diagnostics`` until triggers come again; the end of a run is not: the trigger clock then
+    moves the rig time (``/clock``, under ``use_sim_time``) past the last trigger, where a
+    stalled clock leaves it at the last trigger, and its publisher goes.
     """
 
     def __init__(self, node: Node, timing: RigTiming, diagnostics: Diagnostics,
                  on_trigger: Callable[[int, int], None]) -> None:
         self.clock = TriggerClock(timing)
+        self._rig_clock = node.get_clock()
         self._diagnostics = diagnostics
         self._on_trigger = on_trigger
         self.last_index: int | None = None
+        self._last_stamp_ns = 0
         self._last_wall_s: float | None = None
         node.create_timer(TRIGGER_TIMEOUT_S / 4, self._watch,
                           clock=Clock(clock_type=ClockType.STEADY_TIME))
@@ -52,12 +55,18 @@ class TriggerInput:
     def _watch(self) -> None:
         if self._last_wall_s is None or 'trigger' in self._diagnostics.alarms:
             return
-        if self._subscription.get_publisher_count() == 0:
-            return  # the trigger clock has ended (or died: the rig reports that), not stalled
-        if time.monotonic() - self._last_wall_s > TRIGGER_TIMEOUT_S:
+        if time.monotonic() - self._last_wall_s > TRIGGER_TIMEOUT_S and not self._run_ended():
             self._diagnostics.count('trigger_timeouts')
             self._diagnostics.alarm('trigger', f'no trigger for {TRIGGER_TIMEOUT_S:g} s after '
                                     f'trigger {self.last_index} (rig clock stalled?)')
+
+    def _run_ended(self) -> bool:
+        """Whether the silence is the end of the run (or a trigger clock that died: the rig
+        reports that), not a stall."""
+        if self._rig_clock.ros_time_is_active \
+                and self._rig_clock.now().nanoseconds > self._last_stamp_ns:
+            return True  # the final /clock: the rig time went on without a trigger
+        return self._subscription.get_publisher_count() == 0
 
     def _callback(self, raw: bytes) -> None:
         self._last_wall_s = time.monotonic()
@@ -73,6 +82,7 @@ class TriggerInput:
         if self.last_index is not None and k > self.last_index + 1:
             self._diagnostics.count('triggers_missed', k - self.last_index - 1)
         self.last_index = k
+        self._last_stamp_ns = t_ns
         self._diagnostics.set('last_trigger_index', k)
         self._on_trigger(k, t_ns)
 

@@ -37,6 +37,14 @@ from trackerpose_ros.nodes.runner import main_for
 # After the last trigger, a pipelined output that has not come within this long of the previous
 # arrival is taken as never coming (its inputs were in flight when the run ended).
 DRAIN_SETTLE_S = 1.0
+# How long the end of a run waits for the last triggers' acknowledgements before the trigger
+# publisher goes [s of wall time]. Across processes these Fast DDS wheels acknowledge only
+# on the writer's next heartbeat: measured, wait_for_all_acked ran out 0.86-1.0 s of a 1 s
+# timeout after every run, so the wait is in effect a sleep. It must stay well below the
+# consumers' stall watchdog (nodes.sampling.TRIGGER_TIMEOUT_S, 1 s): at 1 s the two raced and
+# a consumer now and then called the end of a run a stall. The samples were sent already; the
+# acknowledgement only guards a retransmission, which localhost rarely needs.
+END_OF_RUN_ACK_S = 0.25
 
 
 class TriggerClockNode(Node):
@@ -196,6 +204,17 @@ class TriggerClockNode(Node):
             if lockstep:
                 self._wait_lockstep(k, k - lag if self.barrier.pipelined else None)
             k += 1
+        if n_triggers:
+            # The end of the run, told to the trigger consumers twice (nodes.sampling): the
+            # rig time moves past the last trigger with no trigger there (a stalled clock
+            # leaves it at the last trigger), and the trigger publisher goes. The first is
+            # what they rely on: a publisher's going reached another process only after more
+            # than 0.75 s now and then (CI). Both come before the drain: waiting for pipelined
+            # outputs that never come takes up to DRAIN_SETTLE_S, as long as the consumers'
+            # 1 s watchdog. The final rig time also brings every node's clock to the end.
+            self.clock_pub.publish(ClockMsg(clock=time_msg(self.clock.stamp_ns(k))))
+            self.trigger_pub.wait_for_all_acked(Duration(seconds=END_OF_RUN_ACK_S))
+            self.destroy_publisher(self.trigger_pub)
         if lockstep and self.barrier.pipelined and k:
             self._drain_pipelined(max(k - lag, 0), k - 1)
         elapsed = time.perf_counter() - start
@@ -203,13 +222,6 @@ class TriggerClockNode(Node):
         self.get_logger().info(f'{k} triggers in {elapsed:.2f} s wall '
                                f'({k / max(elapsed, 1e-9):.1f} triggers/s)')
         if n_triggers:
-            # Publish the final rig time so every node's clock reaches the end of the run.
-            self.clock_pub.publish(ClockMsg(clock=time_msg(self.clock.stamp_ns(k))))
-            # Once the last triggers are delivered, the trigger publisher goes: to the
-            # consumers the run has ended, where a trigger clock still there would have stalled
-            # (nodes.sampling; the process may take longer to end than their 1 s watchdog).
-            self.trigger_pub.wait_for_all_acked(Duration(seconds=1.0))
-            self.destroy_publisher(self.trigger_pub)
             self.done = True
 
     def close(self) -> None:
