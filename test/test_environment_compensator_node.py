@@ -16,7 +16,7 @@ import time
 import numpy as np
 import pytest
 import rclpy
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PointStamped, PoseWithCovarianceStamped
 from rcl_interfaces.msg import Log, Parameter, ParameterType, ParameterValue
 from rcl_interfaces.srv import SetParameters
@@ -318,3 +318,49 @@ def test_read_only_says_the_readings_are_not_applied_and_warns_of_the_gap(client
     finally:
         set_weather_monitor(client, 'read_and_update')
         client.send_air(20.0, 101325.0, 0.5)
+
+
+def send_phase(client, publisher, phase: str) -> None:
+    """One /tracker/status message with ``distance_phase`` ``phase``, as tracker_head sends."""
+    status = DiagnosticStatus(name='tracker_head: sample', values=[
+        KeyValue(key='status_code', value='3'), KeyValue(key='distance_phase', value=phase)])
+    msg = DiagnosticArray(status=[status])
+    msg.header.stamp = time_msg(client.stamp_ns)
+    publisher.publish(msg)
+
+
+def radial_variance(client, point: PointStamped) -> float:
+    """Variance [m²] along the line of sight of the covariance of ``point``."""
+    stamp = stamp_ns(point.header.stamp)
+    client.until(lambda: stamp in client.covariances, 2.0, 'the covariance of the point')
+    covariance = np.array(client.covariances[stamp].pose.covariance).reshape(6, 6)[:3, :3]
+    b, _, _ = beam_basis(RAW[1], RAW[2])
+    return float(b @ covariance @ b)
+
+
+def test_the_covariance_carries_the_zero_the_adm_set_after_a_beam_break(client):
+    """An ifm_set_by_adm tracker's IFM carries one ADM reading's error from a beam break until
+    the next: the radial variance grows by (f·σ₀)², σ₀ = hypot((a + b·L)/2, σ_IFM) (before,
+    the covariance never included it: point NEES 17 after a break). Homing leaves σ_IFM."""
+    publisher = client.node.create_publisher(DiagnosticArray, '/tracker/status', STREAM_QOS)
+    client.until(lambda: publisher.get_subscription_count() > 0, 10.0, 'status subscription')
+    u = PointUncertaintyParams()
+    before = client.sample_until(lambda msg: True, 5.0, 'a point')
+    factor = ratio_and_direction(before)[0]
+    variance_before = radial_variance(client, before)
+    send_phase(client, publisher, 'BOGUS')
+    client.latest_status(lambda s: int(values(s).get('rejected_tracker_status', 0)) >= 1, 3.0,
+                         'the malformed status rejected')
+    send_phase(client, publisher, 'LOST')
+    client.latest_status(lambda s: values(s).get('distance_zero') == 'adm', 3.0,
+                         'the zero set by the ADM on diagnostics')
+    after = client.sample_until(lambda msg: True, 5.0, 'a point after the break')
+    sigma_adm = 0.5 * (u.adm_accuracy_constant_m + u.adm_accuracy_per_m * RAW[0])
+    added = (factor * math.hypot(sigma_adm, u.ifm_sigma_m)) ** 2
+    assert radial_variance(client, after) == pytest.approx(variance_before + added, rel=1e-6)
+    send_phase(client, publisher, 'HOMING')
+    client.latest_status(lambda s: values(s).get('distance_zero') == 'home', 3.0,
+                         'the zero set by homing on diagnostics')
+    homed = client.sample_until(lambda msg: True, 5.0, 'a point after homing')
+    assert radial_variance(client, homed) == pytest.approx(
+        variance_before + (factor * u.ifm_sigma_m) ** 2, rel=1e-6)

@@ -13,9 +13,10 @@ from trackerpose_ros.core.compensation import (
     EnvironmentCompensator,
     index_factor,
 )
-from trackerpose_ros.core.distance_modes import DistanceModeParams
+from trackerpose_ros.core.distance_modes import DistanceMeter, DistanceModeParams, DistancePhase
 from trackerpose_ros.core.environment import EnvironmentSensorParams
 from trackerpose_ros.core.point_uncertainty import (
+    DistanceZero,
     PointUncertaintyParams,
     distance_sigma_m,
     factor_gradient,
@@ -199,3 +200,69 @@ def test_the_defaults_are_the_emulated_devices_noise_and_resolution():
         assert getattr(defaults, name) == pytest.approx(value, rel=1e-12), name
     with pytest.raises(ValueError, match=r'ifm_sigma_m \[m\] = -1e-06 is outside'):
         PointUncertaintyParams(ifm_sigma_m=-1e-6)
+
+
+def ifm_reading_m(distance_m: float, rng: np.random.Generator) -> float:
+    """An IFM reading as the emulated head takes it: σ 1.2 µm noise, rounded to λ/4."""
+    head = TrackerHeadParams()
+    noisy = distance_m + head.distance_noise_m * rng.standard_normal()
+    return head.ifm_resolution_m * round(noisy / head.ifm_resolution_m)
+
+
+def zero_after_a_break(rng: np.random.Generator, distance_m: float, homing: bool) -> float:
+    """The constant error [m] of an ifm_set_by_adm meter's readings after one beam break (and
+    then, with ``homing``, a homing): the mean error of 100 readings taken afterwards."""
+    params = DistanceModeParams(homing_time_s=0.01)
+    meter = DistanceMeter(params, rng)
+    tau = 0.0
+
+    def read(beam_on: bool) -> float:
+        nonlocal tau
+        tau += 0.001
+        return meter.update(tau, beam_on, ifm_reading_m(distance_m, rng), distance_m, distance_m)
+
+    read(True)
+    read(False)  # the break
+    while math.isnan(read(True)):
+        pass  # the ADM acquires, then sets the IFM
+    if homing:
+        meter.request_homing(tau)
+        while math.isnan(read(True)):
+            pass
+    return float(np.mean([read(True) - distance_m for _ in range(100)]))
+
+
+@pytest.mark.parametrize('homing', [False, True])
+def test_the_distance_zero_sigma_is_the_spread_of_the_meters_offset_after_a_setting(homing):
+    """DistanceZero's σ₀ against the emulated meter (core.distance_modes): over 1000 breaks the
+    offsets the ADM (or homing) leaves have that standard deviation (the mean of 100 readings
+    per break keeps σ_IFM/10 of IFM noise: +0.5 % on the homed σ₀ = σ_IFM)."""
+    rng = np.random.default_rng(7)
+    distance_m = 6.0
+    offsets = np.array([zero_after_a_break(rng, distance_m, homing) for _ in range(1000)])
+    zero = DistanceZero(PointUncertaintyParams())
+    for phase in (DistancePhase.VALID, DistancePhase.LOST, DistancePhase.ACQUIRING,
+                  DistancePhase.VALID) + ((DistancePhase.HOMING,) if homing else ()):
+        zero.observe(phase)
+    assert zero.set_by == ('home' if homing else 'adm')
+    # 1000 draws: the sample σ is within ±2.2 % (1σ) of the true one.
+    assert offsets.std() == pytest.approx(zero.sigma_m(distance_m), rel=0.08)
+    assert abs(offsets.mean()) < 4 * zero.sigma_m(distance_m) / math.sqrt(1000)
+
+
+def test_the_distance_zero_follows_the_phases_of_each_mode():
+    """ifm_set_by_adm: a break means the ADM sets the next distance; ifm: only homing sets it;
+    adm: no zero (every reading absolute). The emulated tracker starts exactly homed."""
+    lost = (DistancePhase.LOST, DistancePhase.ACQUIRING, DistancePhase.VALID)
+    expected = {'ifm_set_by_adm': ('adm', math.hypot(0.5 * (10e-6 + 0.3e-6 * 4.0),
+                                                       PointUncertaintyParams().ifm_sigma_m)),
+                'ifm': ('start', 0.0), 'adm': ('start', 0.0)}
+    for mode, (set_by, sigma_m) in expected.items():
+        zero = DistanceZero(PointUncertaintyParams(distance_mode=mode))
+        assert zero.sigma_m(4.0) == 0.0
+        for phase in lost:
+            zero.observe(phase)
+        assert (zero.set_by, zero.sigma_m(4.0)) == (set_by, pytest.approx(sigma_m, rel=1e-12))
+        zero.observe(DistancePhase.HOMING)
+        homed = 0.0 if mode == 'adm' else PointUncertaintyParams().ifm_sigma_m
+        assert zero.sigma_m(4.0) == homed

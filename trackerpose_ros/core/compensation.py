@@ -37,6 +37,7 @@ import numpy as np
 from trackerpose_ros.core.notch import NotchFilter, notch_sos
 from trackerpose_ros.core.params import param, validate
 from trackerpose_ros.core.point_uncertainty import (
+    DistanceZero,
     PointUncertaintyParams,
     distance_sigma_m,
     factor_gradient,
@@ -331,6 +332,7 @@ class EnvironmentCompensator:
         self._queued: list[tuple[float, str, float]] = []  # (stamp, quantity, value), by stamp
         self._params = params
         self._uncertainty = uncertainty
+        self.zero = DistanceZero(uncertainty)
         self._dirty = True
         self._settings_changed = True
         # (air (T, p, RH), factor, index): applied, of the readings (None when not read), and of
@@ -379,6 +381,7 @@ class EnvironmentCompensator:
     @uncertainty.setter
     def uncertainty(self, uncertainty: PointUncertaintyParams) -> None:
         self._uncertainty = uncertainty
+        self.zero.params = uncertainty
         self._sigma_factor = None
 
     @property
@@ -511,7 +514,8 @@ class EnvironmentCompensator:
     def covariance(self, distance_m: float, azimuth_rad: float,
                    elevation_rad: float) -> np.ndarray:
         """Covariance (3, 3) [m²] in ``tracker`` of the point :meth:`compensate` gives for this
-        raw sample: ranging, angle and index uncertainties (``core.point_uncertainty``)."""
+        raw sample: ranging, angle and index uncertainties and the distance zero's (``self.zero``
+        follows the tracker's distance phases; ``core.point_uncertainty``)."""
         if self._dirty:
             self._refresh()
         air, factor, _ = self._applied
@@ -523,7 +527,8 @@ class EnvironmentCompensator:
             self._sigma_factor = factor_sigma(u, gradient, deviation, self._manual_air())
         covariance = point_covariance(self.distance_m(distance_m), azimuth_rad,
                                       elevation_rad - self._elevation_bias_rad,
-                                      distance_sigma_m(u, distance_m, factor, self._sigma_factor),
+                                      distance_sigma_m(u, distance_m, factor, self._sigma_factor,
+                                                       self.zero.sigma_m(distance_m)),
                                       u.azimuth_sigma_rad, u.elevation_sigma_rad)
         if self._rotation is not None:
             covariance = self._rotation @ covariance @ self._rotation.T

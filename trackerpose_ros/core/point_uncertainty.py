@@ -21,9 +21,21 @@ difference between the applied factor and that of the readings (the weather moni
 
 Not included: the PSD part of the direction (spot noise over ``2 g L``: ≈ 0.7 µm lateral for
 the S1880's 1.4 µm, against ``L σ_az`` = 2.4 µm at 1 m), the notch filters (a 0.25 Hz wide
-notch of a 500 Hz band) and the calibration's own uncertainties. The ADM offset that an
-``ifm_set_by_adm`` tracker carries after a beam break is constant until the next break, so it is
-left out too (``adm`` mode: the ADM noise).
+notch of a 500 Hz band) and the calibration's own uncertainties.
+
+*The distance zero* (:class:`DistanceZero`). An IFM measures from the distance it was last set
+to: after a beam break an ``ifm_set_by_adm`` tracker sets it to one ADM reading, and homing sets
+it in the home nest. Each setting takes that sample's errors along, ``ε_ADM − ε_IFM``
+(``core.distance_modes``), as an offset of every later reading until the next setting: its
+standard uncertainty ``σ_0`` (``hypot(σ_ADM(L), σ_IFM)`` after the ADM set it, ``σ_IFM`` after
+homing, 0 as the emulated tracker starts) adds to the ranging variance, ``σ_L² += (f σ_0)²``.
+The compensator cannot see the offset in the points; it follows the settings in the tracker's
+distance phases (``/tracker/status``): a phase ``LOST`` or ``ACQUIRING`` of an
+``ifm_set_by_adm`` tracker means the ADM sets the next valid distance, ``HOMING`` that homing
+does. Both phases precede the first valid sample by at least the acquisition (or homing) time,
+so the status that says so arrives before the point it concerns. The offset is constant, not
+white: each point's covariance is right, but a filter that fuses many points as independent
+still averages it down (``ekf_fusion`` does).
 """
 
 from __future__ import annotations
@@ -35,7 +47,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from trackerpose_ros.core.distance_modes import DISTANCE_MODES, DistanceModeParams, adm_sigma_m
+from trackerpose_ros.core.distance_modes import (
+    DISTANCE_MODES,
+    DistanceModeParams,
+    DistancePhase,
+    adm_sigma_m,
+)
 from trackerpose_ros.core.environment import EnvironmentSensorParams
 from trackerpose_ros.core.params import param, validate
 from trackerpose_ros.core.tracker_head import TrackerHeadParams
@@ -150,7 +167,40 @@ def factor_sigma(params: PointUncertaintyParams, gradient: np.ndarray,
 
 
 def distance_sigma_m(params: PointUncertaintyParams, raw_distance_m: float, factor: float,
-                     sigma_factor: float) -> float:
-    """Standard uncertainty [m] of the compensated distance ``L_raw · f − δ``."""
+                     sigma_factor: float, zero_sigma_m: float = 0.0) -> float:
+    """Standard uncertainty [m] of the compensated distance ``L_raw · f − δ``, the raw distance
+    measured from a zero of standard uncertainty ``zero_sigma_m`` (:class:`DistanceZero`)."""
     return math.hypot(factor * ranging_sigma_m(params, raw_distance_m),
-                      raw_distance_m * sigma_factor)
+                      factor * zero_sigma_m, raw_distance_m * sigma_factor)
+
+
+class DistanceZero:
+    """How the tracker's IFM was last set, followed through its distance phases (module
+    docstring, "The distance zero").
+
+    Parameters
+    ----------
+    params : PointUncertaintyParams
+        The distance mode, the ADM accuracy and the IFM's σ (replaceable: ``self.params``).
+    """
+
+    def __init__(self, params: PointUncertaintyParams) -> None:
+        self.params = params
+        self.set_by = 'start'  # 'start' (the emulated tracker starts exactly homed), 'home', 'adm'
+
+    def observe(self, phase: DistancePhase) -> None:
+        """Take the distance phase of one tracker sample (samples in time order)."""
+        if phase == DistancePhase.HOMING:
+            self.set_by = 'home'
+        elif phase in (DistancePhase.LOST, DistancePhase.ACQUIRING) \
+                and self.params.distance_mode == 'ifm_set_by_adm':
+            self.set_by = 'adm'
+
+    def sigma_m(self, distance_m: float) -> float:
+        """Standard uncertainty [m] of the zero the distance at ``distance_m`` is read from
+        (0 for an ``adm`` tracker: every reading is absolute, its noise is the ranging σ)."""
+        if self.params.distance_mode == 'adm' or self.set_by == 'start':
+            return 0.0
+        if self.set_by == 'home':
+            return self.params.ifm_sigma_m
+        return math.hypot(adm_sigma_m(self.params, distance_m), self.params.ifm_sigma_m)

@@ -24,6 +24,7 @@ from nav_msgs.msg import Odometry
 from sensor_msgs.msg import Image, Imu, JointState
 
 from trackerpose_ros.core.clock import NS_PER_S
+from trackerpose_ros.core.distance_modes import DistancePhase
 from trackerpose_ros.graph import SMR_FRAME, TRACKER_FRAME
 
 ADC_CHANNELS = 4
@@ -174,13 +175,29 @@ def is_nan_point(msg: PointStamped) -> bool:
     return math.isnan(msg.point.x) or math.isnan(msg.point.y)
 
 
-def sample_status_code(msg: DiagnosticArray) -> int:
-    """``status_code`` of a ``/tracker/status`` message (``core.tracker_status.SampleStatus``)."""
+def tracker_status_value(msg: DiagnosticArray, key: str) -> str:
+    """The value ``key`` of a ``/tracker/status`` message; ``ValueError`` if it has none."""
     for status in msg.status:
         for value in status.values:
-            if value.key == 'status_code':
-                try:
-                    return int(value.value)
-                except ValueError:
-                    raise ValueError(f'status_code {value.value!r} is not an integer') from None
-    raise ValueError('no status_code in the tracker status')
+            if value.key == key:
+                return value.value
+    raise ValueError(f'no {key} in the tracker status')
+
+
+def sample_status_code(msg: DiagnosticArray) -> int:
+    """``status_code`` of a ``/tracker/status`` message (``core.tracker_status.SampleStatus``)."""
+    code = tracker_status_value(msg, 'status_code')
+    try:
+        return int(code)
+    except ValueError:
+        raise ValueError(f'status_code {code!r} is not an integer') from None
+
+
+def distance_phase(msg: DiagnosticArray) -> DistancePhase:
+    """``distance_phase`` of a ``/tracker/status`` message (``core.distance_modes``)."""
+    name = tracker_status_value(msg, 'distance_phase')
+    try:
+        return DistancePhase[name]
+    except KeyError:
+        raise ValueError(f'distance_phase {name!r} is not one of '
+                         f'{", ".join(p.name for p in DistancePhase)}') from None

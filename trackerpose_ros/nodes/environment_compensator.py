@@ -10,7 +10,10 @@ The same point with its covariance goes to ``/tracker/point_cov`` (same stamp, f
 ``tracker``): the position block from the ranging, angle and index uncertainties of the
 ``uncertainty.`` parameters (``core.point_uncertainty``); no orientation is measured, so the
 orientation is the identity and its covariance diagonal is −1 (the "no estimate" marker REP-145
-uses for ``sensor_msgs/Imu``), which no filter can mistake for a measurement.
+uses for ``sensor_msgs/Imu``), which no filter can mistake for a measurement. The distance
+phases on ``/tracker/status`` say how the tracker's IFM was last set (by the ADM after a beam
+break, or by homing), whose uncertainty the covariance carries (``core.point_uncertainty``,
+"The distance zero").
 """
 
 from __future__ import annotations
@@ -18,6 +21,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PointStamped, PoseWithCovarianceStamped
 from rclpy.node import Node
 from sensor_msgs.msg import FluidPressure, Illuminance, JointState, RelativeHumidity, Temperature
@@ -31,7 +35,13 @@ from trackerpose_ros.core.compensation import (
 )
 from trackerpose_ros.core.point_uncertainty import PointUncertaintyParams
 from trackerpose_ros.graph import TRACKER_FRAME
-from trackerpose_ros.nodes.convert import joint_values, point_stamped, set_stamp, stamp_ns
+from trackerpose_ros.nodes.convert import (
+    distance_phase,
+    joint_values,
+    point_stamped,
+    set_stamp,
+    stamp_ns,
+)
 from trackerpose_ros.nodes.diagnostics import OK, WARN, Diagnostics
 from trackerpose_ros.nodes.params import ParameterBinding, ParameterError, declare_dataclass
 from trackerpose_ros.nodes.qos import STATUS_QOS, STREAM_QOS
@@ -93,6 +103,8 @@ class EnvironmentCompensatorNode(Node):
         self.covariance = UNKNOWN_ORIENTATION.copy()
         self.create_subscription(JointState, '/tracker/spherical', self._on_spherical,
                                  STREAM_QOS)
+        self.create_subscription(DiagnosticArray, '/tracker/status', self._on_status, STREAM_QOS)
+        self.diagnostics.set('distance_zero', self.compensator.zero.set_by)
         for quantity, topic, msg_type, field in READINGS:
             self.create_subscription(
                 msg_type, topic, lambda msg, q=quantity, f=field: self._on_reading(q, msg, f),
@@ -128,6 +140,15 @@ class EnvironmentCompensatorNode(Node):
         self.diagnostics.count(f'{quantity}_readings')
         self.diagnostics.set(quantity, f'{value:g}')
         self._report_index()
+
+    def _on_status(self, msg: DiagnosticArray) -> None:
+        try:
+            phase = distance_phase(msg)
+        except ValueError as exc:
+            self.diagnostics.reject('tracker_status', str(exc))
+            return
+        self.compensator.zero.observe(phase)
+        self.diagnostics.set('distance_zero', self.compensator.zero.set_by)
 
     def _report_index(self) -> None:
         self.diagnostics.set('distance_factor', f'{self.compensator.factor:.12f}')

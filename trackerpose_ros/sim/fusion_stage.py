@@ -380,8 +380,8 @@ class FusionStage:
     """``ekf_fusion`` in the offline runner: ``/tracker/point``, ``/imu/data`` and
     ``/joint_states`` in, each estimate recorded on ``/fusion/odom`` (an :class:`SmrEstimate`).
 
-    The runner delivers no ``/tracker/status``; a trigger without ``/tracker/point`` is a
-    sample without a point, known once a sample of a later trigger arrives (or at
+    ``/tracker/status`` is not needed: a trigger without ``/tracker/point`` is a sample
+    without a point, known once a sample of a later trigger arrives (or at
     :meth:`flush`).
     ``/tracker/point`` comes from the runner's ``CompensatorStage`` through :meth:`tap`.
 
@@ -416,6 +416,8 @@ class FusionStage:
         return round((stamp_s - self._t0_s) / self._period_s)
 
     def on_sample(self, topic: str, stamp_s: float, value: Any, k: int) -> None:
+        if topic == '/tracker/status':
+            return  # the runner's points say which trigger has none (class docstring)
         self._advance(k)
         front = self.front_end
         stamp_ns = self._clock.stamp_ns(self.index_of(stamp_s))

@@ -148,8 +148,8 @@ class Rig:
         The closed-loop controller; by default, in ``closed_loop`` pointing mode, the
         ``mirror_controller`` of the config (``params.control``), which is then required.
     stages : list of MeasurementStage
-        Consumers of the measurements (``/tracker/spherical``, ``/imu/data``, ``/joint_states``,
-        ``/env``), called as the graph would deliver them.
+        Consumers of the measurements (``/tracker/status``, ``/tracker/spherical``,
+        ``/imu/data``, ``/joint_states``, ``/env``), called as the graph would deliver them.
     scenario : Scenario, optional
         The scenario model to sample (default: ``Scenario(params.scenario)``); calibration
         procedures pass one with the SMR held in a fixed nest.
@@ -231,7 +231,8 @@ class Rig:
             if self.pipeline is not None:
                 self.pipeline.add(k, self.voltages_v)
         reading = self.tracker.read(head, spot)
-        recording.add('/tracker/status', stamp_s, (reading.status, reading.state, reading.phase))
+        self._deliver('/tracker/status', k, (reading.status, reading.state, reading.phase),
+                      recording)
         if reading.ok:
             self._deliver('/tracker/spherical', k, reading.spherical, recording)
         for topic, (schedule, take) in self.schedules.items():
@@ -253,9 +254,10 @@ class Rig:
 
 
 class CompensatorStage:
-    """``environment_compensator`` in the runner: ``/env`` and ``/tracker/spherical`` in,
-    ``/tracker/point`` recorded into ``recording`` (the node's block, called the same way), and
-    with ``covariance`` its position covariance (3, 3) as ``/tracker/point_cov``."""
+    """``environment_compensator`` in the runner: ``/env``, ``/tracker/status`` (its distance
+    phase) and ``/tracker/spherical`` in, ``/tracker/point`` recorded into ``recording`` (the
+    node's block, called the same way), and with ``covariance`` its position covariance (3, 3)
+    as ``/tracker/point_cov``."""
 
     def __init__(self, compensator: EnvironmentCompensator, recording: Recording,
                  covariance: bool = False) -> None:
@@ -270,6 +272,8 @@ class CompensatorStage:
                                       ('humidity', value.relative_humidity),
                                       ('illuminance', value.illuminance_lx)):
                 self.compensator.set_reading(quantity, stamp_s, reading)
+        elif topic == '/tracker/status':
+            self.compensator.zero.observe(value[2])
         elif topic == '/tracker/spherical':
             self.recording.add('/tracker/point', stamp_s,
                                self.compensator.compensate(stamp_s, *value))
