@@ -361,3 +361,29 @@ def test_the_joint_range_bounds_the_sampled_trajectory():
     # Reached: the sines sweep their whole amplitude, the held joint its one value.
     np.testing.assert_allclose(q.min(axis=0), low, atol=1e-4)
     np.testing.assert_allclose(q.max(axis=0), high, atol=1e-4)
+
+
+def test_config_check_lists_every_problem_of_a_file(tmp_path):
+    """It stopped at the first problem: fixing a file took one run per mistake. One bad node no
+    longer hides another, and a shared problem is listed once, not once per node."""
+    bad = write(tmp_path / 'bad.yaml', """\
+        /**:
+          ros__parameters: {seed: 1, trigger_rate_hz: -5.0}
+        mirror_controller:
+          ros__parameters: {controller: pdi}
+        tracker_head:
+          ros__parameters: {distance: {mode: laser}}
+        environment_compensater:
+          ros__parameters: {}
+        """)
+    result = config_check(tmp_path, bad, cfg.default_config_path())
+    assert result.returncode == 1
+    lines = result.stdout.splitlines()
+    expected = ['/**.trigger_rate_hz [Hz] = -5.0 is outside the allowed range',
+                "mirror_controller.controller = 'pdi' is not one of pid, lqr, fuzzy",
+                "tracker_head.distance.mode = 'laser' is not one of ifm, adm, ifm_set_by_adm",
+                "section 'environment_compensater' is not a rig node"]
+    assert len(lines) == len(expected) + 1, result.stdout
+    for line, message in zip(lines, expected, strict=False):
+        assert line.startswith(f'{bad}: ') and message in line, result.stdout
+    assert lines[-1] == f'{cfg.default_config_path()}: ok'

@@ -6,12 +6,7 @@ import argparse
 from pathlib import Path
 
 from trackerpose_ros.config import parse_sections, read_yaml_file
-from trackerpose_ros.schema import (
-    check_calibration_file,
-    check_config,
-    check_sections,
-    render_defaults,
-)
+from trackerpose_ros.schema import config_problems, render_defaults
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -25,23 +20,20 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                        help='rig config, scenario or calibration YAML file')
 
 
-def check_file(path: Path) -> str:
-    """``'ok'`` or what is wrong with the config, scenario or calibration file at ``path``
+def check_file(path: Path) -> list[str]:
+    """``['ok']`` or every problem of the config, scenario or calibration file at ``path``
     (``ValueError`` naming the file for one that cannot be read)."""
     data = read_yaml_file(path, 'config') or {}
     from trackerpose_ros.calibration.files import ROOT, load_calibration
 
     if isinstance(data, dict) and ROOT in data:
         load_calibration(path)
-        return 'ok (calibration file)'
+        return ['ok (calibration file)']
     sections = parse_sections(data, str(path))
     if not sections:
         raise ValueError(f'{path}: no sections: neither a rig config or scenario (node sections, '
                          f'/**) nor a calibration file ({ROOT}:)')
-    check_sections(sections)
-    check_config(data)
-    check_calibration_file(sections)
-    return 'ok'
+    return [str(problem) for problem in config_problems(sections)] or ['ok']
 
 
 def run(args: argparse.Namespace) -> int:
@@ -51,9 +43,13 @@ def run(args: argparse.Namespace) -> int:
     failed = 0
     for path in args.files:
         try:
-            print(f'{path}: {check_file(path)}')
+            results = check_file(path)
         except ValueError as exc:
-            text = str(exc)
+            results = [str(exc)]
+        if results[0].startswith('ok'):
+            print(f'{path}: {results[0]}')
+            continue
+        failed += 1
+        for text in results:
             print(text if text.startswith(str(path)) else f'{path}: {text}')
-            failed += 1
     return 1 if failed else 0

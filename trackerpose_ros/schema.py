@@ -248,6 +248,35 @@ def check_calibration_file(config: Mapping[str, Any]) -> None:
         raise ValueError(f'parameter {COMPENSATOR}.{exc}') from None
 
 
+def config_problems(config: Mapping[str, Any]) -> list[ValueError]:
+    """Every problem :func:`check_sections`, :func:`check_config` and
+    :func:`check_calibration_file` find in ``config``, where they stop at the first: each
+    section is checked on its own (with the shared one), so one bad node does not hide another.
+    A problem of the shared section is listed once; the nodes are then checked without it (it
+    would hide their own problems)."""
+    problems: list[ValueError] = []
+
+    def collect(check: Any, part: Mapping[str, Any]) -> bool:
+        try:
+            check(part)
+        except ValueError as exc:
+            if str(exc) not in map(str, problems):
+                problems.append(exc)
+            return False
+        return True
+
+    shared = {SHARED: config[SHARED]} if SHARED in config else {}
+    if not collect(check_config, shared):
+        shared = {}
+    for name, section in config.items():
+        if name == SHARED:
+            continue
+        collect(check_sections, {name: section})
+        collect(check_config, {**shared, name: section})
+    collect(check_calibration_file, config)
+    return problems
+
+
 def _render_group(prefix: str, cls: type, indent: str) -> list[str]:
     lines = []
     if prefix:
