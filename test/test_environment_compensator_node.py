@@ -349,7 +349,7 @@ def test_the_covariance_carries_the_zero_the_adm_set_after_a_beam_break(client):
     factor = ratio_and_direction(before)[0]
     variance_before = radial_variance(client, before)
     send_phase(client, publisher, 'BOGUS')
-    client.latest_status(lambda s: int(values(s).get('rejected_tracker_status', 0)) >= 1, 3.0,
+    client.latest_status(lambda s: int(values(s).get('rejected_distance_phase', 0)) >= 1, 3.0,
                          'the malformed status rejected')
     send_phase(client, publisher, 'LOST')
     client.latest_status(lambda s: values(s).get('distance_zero') == 'adm', 3.0,

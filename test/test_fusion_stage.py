@@ -24,6 +24,7 @@ from trackerpose_ros.core.kinematics import (
     smr_position_tracker,
 )
 from trackerpose_ros.core.robot_motion import motion_sample
+from trackerpose_ros.experiments import fusion as fusion_experiment
 from trackerpose_ros.orchestrator import apply_run_options
 from trackerpose_ros.schema import node_parameters
 from trackerpose_ros.sim.fusion_stage import (
@@ -417,3 +418,68 @@ def test_placeholders_through_a_long_blocked_start_keep_bounded_memory():
     # All 4750 joint samples of the run kept would be ~0.9 MB (arrays and tuples), the stamps
     # the history had seen ~3 MB (both grew before the filter started, until this test).
     assert kept < 100_000
+
+
+@pytest.fixture(scope='module')
+def stream():
+    """1 s of the default rig as the fusion stage sees it (points, IMU, encoders, statuses)."""
+    return fusion_experiment.record(fusion_experiment.base_config(3), 1.0)
+
+
+def fused_estimates(stream, events):
+    """The estimates of ``events`` through a fresh front end with the rig's parameters."""
+    node = node_parameters(stream.config, 'ekf_fusion')
+    scenario = stream.params.scenario
+    recording = Recording()
+    stage = FusionStage(FusionFrontEnd(node[EkfParams], scenario.robot, scenario.timing,
+                                       node[FusionOutputParams]), recording)
+    for topic, stamp_s, value, k in events:
+        stage.on_sample(topic, stamp_s, value, stage.index_of(stamp_s) if k is None else k)
+    stage.flush()
+    return recording.values('/fusion/odom')
+
+
+def test_the_fused_position_inherits_a_range_offset_of_the_points_in_full(stream):
+    """Why the distance zero goes into the output covariance whole (fusion_stage docstring):
+    points moved 10 µm along their line of sight move the converged fused position by 10 µm
+    along it (encoders and IMU do not see the range to µm)."""
+    offset_m = 10e-6
+    shifted = [(topic, s, value + offset_m * value / np.linalg.norm(value), k)
+               if topic == '/tracker/point' else (topic, s, value, k)
+               for topic, s, value, k in stream.events]
+    base, moved = fused_estimates(stream, stream.events), fused_estimates(stream, shifted)
+    along = np.array([(m.position_m - b.position_m) @ b.position_m / np.linalg.norm(b.position_m)
+                      for b, m in zip(base[500:], moved[500:], strict=True)])
+    np.testing.assert_allclose(along, offset_m, rtol=0.02)
+
+
+def test_after_a_break_each_estimate_carries_the_adm_zero_along_the_line_of_sight(stream):
+    """A LOST phase of an ifm_set_by_adm tracker: from then on the position covariance of every
+    estimate grows by σ₀² u uᵀ, σ₀ = hypot((a + b·L)/2, σ_range) (before, the fused NEES in the
+    second after a break was 78, mean of 6 seeds); the filter itself is untouched."""
+    from trackerpose_ros.core.distance_modes import DistancePhase
+    from trackerpose_ros.core.tracker_status import SampleStatus
+
+    def lost(event):
+        topic, s, value, k = event
+        if topic == '/tracker/status' and k == 300:
+            return topic, s, (SampleStatus.NO_TARGET, value[1], DistancePhase.LOST), k
+        return event
+
+    base = fused_estimates(stream, stream.events)
+    after = fused_estimates(stream, [lost(e) for e in stream.events])
+    p = EkfParams()
+    for index, (b, a) in enumerate(zip(base, after, strict=True)):
+        np.testing.assert_array_equal(a.position_m, b.position_m)
+        added = a.pose_covariance - b.pose_covariance
+        if index < 300:
+            assert not added.any()
+            continue
+        distance_m = np.linalg.norm(b.position_m)
+        u = b.position_m / distance_m
+        sigma_m = np.hypot(0.5 * (p.tracker_adm_accuracy_constant_m
+                                  + p.tracker_adm_accuracy_per_m * distance_m),
+                           p.tracker_sigma_range_m)
+        np.testing.assert_allclose(added[:3, :3], sigma_m ** 2 * np.outer(u, u), rtol=1e-9,
+                                   atol=1e-22)
+        assert not added[3:].any() and not added[:, 3:].any()

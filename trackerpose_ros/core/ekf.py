@@ -69,6 +69,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.special import gammaincinv
 
+from trackerpose_ros.core.distance_modes import DISTANCE_MODES
 from trackerpose_ros.core.params import check_shape, param, validate
 from trackerpose_ros.core.quaternion import (
     SMALL_ANGLE_RAD,
@@ -143,6 +144,15 @@ class EkfParams:
                                              low=0.0, high=1e-2)
     tracker_sigma_elevation_rad: float = param(0.69 * ARCSEC_RAD, 'tracker elevation noise',
                                                'rad', low=0.0, high=1e-2)
+    # The zero of the tracker's distance (core.point_uncertainty.DistanceZero): how its IFM is
+    # set after a beam break, and the ADM's accuracy (Leica AT500 manual / ISO 10360-10:
+    # ±(10 µm + 0.3 µm/m) MPE, σ half of it), as the emulated tracker's DistanceModeParams.
+    tracker_distance_mode: str = param('ifm_set_by_adm', "the tracker's distance mode (its "
+                                       'zero after a beam break)', choices=DISTANCE_MODES)
+    tracker_adm_accuracy_constant_m: float = param(10e-6, 'ADM accuracy (MPE), constant part a',
+                                                   'm', low=0.0, high=1e-2)
+    tracker_adm_accuracy_per_m: float = param(0.3e-6, 'ADM accuracy (MPE), part b proportional '
+                                              'to the distance', 'm/m', low=0.0, high=1e-3)
     tracker_sigma_override_m: float = param(
         0.0, 'isotropic tracker point noise replacing the range/angle model (0: use the model)',
         'm', low=0.0, high=1.0)

@@ -100,7 +100,7 @@ class _Tape:
             self.events.append((name, stamp_s, value, None))
 
     def on_sample(self, topic: str, stamp_s: float, value: Any, k: int) -> None:
-        if topic in ('/imu/data', '/joint_states'):
+        if topic in ('/imu/data', '/joint_states', '/tracker/status'):
             self.events.append((topic, stamp_s, value, k))
 
 

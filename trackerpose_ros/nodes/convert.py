@@ -175,27 +175,32 @@ def is_nan_point(msg: PointStamped) -> bool:
     return math.isnan(msg.point.x) or math.isnan(msg.point.y)
 
 
-def tracker_status_value(msg: DiagnosticArray, key: str) -> str:
-    """The value ``key`` of a ``/tracker/status`` message; ``ValueError`` if it has none."""
+def tracker_status_value(msg: DiagnosticArray, key: str) -> str | None:
+    """The value ``key`` of a ``/tracker/status`` message (``None``: it has none)."""
     for status in msg.status:
         for value in status.values:
             if value.key == key:
                 return value.value
-    raise ValueError(f'no {key} in the tracker status')
+    return None
 
 
 def sample_status_code(msg: DiagnosticArray) -> int:
     """``status_code`` of a ``/tracker/status`` message (``core.tracker_status.SampleStatus``)."""
     code = tracker_status_value(msg, 'status_code')
+    if code is None:
+        raise ValueError('no status_code in the tracker status')
     try:
         return int(code)
     except ValueError:
         raise ValueError(f'status_code {code!r} is not an integer') from None
 
 
-def distance_phase(msg: DiagnosticArray) -> DistancePhase:
-    """``distance_phase`` of a ``/tracker/status`` message (``core.distance_modes``)."""
+def distance_phase(msg: DiagnosticArray) -> DistancePhase | None:
+    """``distance_phase`` of a ``/tracker/status`` message (``core.distance_modes``; ``None``:
+    it has none, e.g. a tracker of your own that does not say)."""
     name = tracker_status_value(msg, 'distance_phase')
+    if name is None:
+        return None
     try:
         return DistancePhase[name]
     except KeyError:

@@ -37,6 +37,7 @@ from trackerpose_ros.core.kinematics import RobotParams
 from trackerpose_ros.core.tracker_status import SampleStatus
 from trackerpose_ros.graph import TRACKER_FRAME
 from trackerpose_ros.nodes.convert import (
+    distance_phase,
     finite,
     imu_values,
     joint_values,
@@ -128,6 +129,13 @@ class EkfFusionNode(Node):
         except ValueError as exc:
             self.diagnostics.reject('tracker_status', str(exc))
             return
+        try:
+            phase = distance_phase(msg)
+        except ValueError as exc:
+            self.diagnostics.reject('distance_phase', str(exc))
+        else:
+            if phase is not None:
+                self.front.distance_phase(phase)
         if code != SampleStatus.ALL_OK:
             self._run(self.front.tracker, t_ns, None)
 

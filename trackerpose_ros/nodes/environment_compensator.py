@@ -145,8 +145,10 @@ class EnvironmentCompensatorNode(Node):
         try:
             phase = distance_phase(msg)
         except ValueError as exc:
-            self.diagnostics.reject('tracker_status', str(exc))
+            self.diagnostics.reject('distance_phase', str(exc))
             return
+        if phase is None:
+            return  # a tracker that does not say: its zero is taken as it started
         self.compensator.zero.observe(phase)
         self.diagnostics.set('distance_zero', self.compensator.zero.set_by)
 

@@ -36,6 +36,15 @@
   come later than the next trigger, the instant gets a placeholder then and the filter's estimate
   of it is dropped, counted as ``superseded``.
 
+*The tracker's distance zero.* After a beam break an ``ifm_set_by_adm`` tracker's IFM carries
+the error of the ADM reading that set it, a constant offset along the line of sight until the
+next setting (``core.point_uncertainty.DistanceZero``, followed through the distance phases of
+``/tracker/status``: :meth:`FusionFrontEnd.distance_phase`). The filter does not estimate it
+(nothing else it fuses sees the range to µm) and the fused position follows the points, so it
+inherits the offset in full: every estimate handed out carries ``σ₀² u uᵀ`` in its position
+covariance, ``u`` the line of sight (a Schmidt "consider" term; the filter's own covariance
+and gate are left as they are).
+
 The numbers the filter needs from the rig come from the rig's own parameters
 (:func:`fusion_params`): the lever arm and the IMU mounting from ``RobotParams``, the output grid
 from ``RigTiming``.
@@ -55,6 +64,7 @@ from typing import Any
 import numpy as np
 
 from trackerpose_ros.core.clock import NS_PER_S, RigTiming, TriggerClock
+from trackerpose_ros.core.distance_modes import DistancePhase
 from trackerpose_ros.core.ekf import (
     EkfParams,
     ErrorStateEkf,
@@ -71,6 +81,7 @@ from trackerpose_ros.core.kinematics import (
     smr_position_tracker,
 )
 from trackerpose_ros.core.params import param, validate
+from trackerpose_ros.core.point_uncertainty import DistanceZero, PointUncertaintyParams
 from trackerpose_ros.core.robot_motion import quaternion_xyzw_from_rotation
 
 # Placeholder twist before the filter starts: the SMR's speed is unknown (EkfParams'
@@ -196,6 +207,11 @@ class FusionFrontEnd:
         # Tracker points and joint angles by stamp, for the placeholders (see _keep).
         self._points: deque[tuple[int, np.ndarray]] = deque()
         self._joints: deque[tuple[int, np.ndarray]] = deque()
+        p = self.params
+        self.zero = DistanceZero(PointUncertaintyParams(
+            distance_mode=p.tracker_distance_mode,
+            adm_accuracy_constant_m=p.tracker_adm_accuracy_constant_m,
+            adm_accuracy_per_m=p.tracker_adm_accuracy_per_m, ifm_sigma_m=p.tracker_sigma_range_m))
 
     # -- inputs -----------------------------------------------------------------------------
     def trigger(self, t_ns: int) -> list[SmrEstimate]:
@@ -218,6 +234,11 @@ class FusionFrontEnd:
         if self._unpublished(due):
             self._due.append(due)
         return self._fresh(out) + self._placeholders()
+
+    def distance_phase(self, phase: DistancePhase) -> None:
+        """The distance phase of one tracker sample (``/tracker/status``), in time order: how
+        the tracker's zero was last set (module docstring)."""
+        self.zero.observe(phase)
 
     def imu(self, stamp_ns: int, specific_force_mps2: np.ndarray,
             angular_rate_radps: np.ndarray) -> list[SmrEstimate]:
@@ -280,7 +301,19 @@ class FusionFrontEnd:
                 continue
             self.published_ns = estimate.stamp_ns
             out.append(estimate)
-        return out
+        return [self._with_zero(estimate) for estimate in out]
+
+    def _with_zero(self, estimate: SmrEstimate) -> SmrEstimate:
+        """``estimate`` with the distance zero's variance along the line of sight added to its
+        position covariance (module docstring)."""
+        distance_m = float(np.linalg.norm(estimate.position_m))
+        sigma_m = self.zero.sigma_m(distance_m)
+        if sigma_m == 0.0 or not math.isfinite(distance_m) or distance_m == 0.0:
+            return estimate
+        u = estimate.position_m / distance_m
+        pose = estimate.pose_covariance.copy()
+        pose[:3, :3] += sigma_m * sigma_m * np.outer(u, u)
+        return dataclasses.replace(estimate, pose_covariance=pose)
 
     def _keep(self, samples: deque[tuple[int, np.ndarray]], stamp_ns: int,
               value: np.ndarray) -> None:
@@ -318,7 +351,7 @@ class FusionFrontEnd:
         while self._due and self._placeholder_due(self._due[0]):
             due = self._due.popleft()
             if self._unpublished(due):
-                out.append(self._placeholder(due))
+                out.append(self._with_zero(self._placeholder(due)))
         return out
 
     def _placeholder_due(self, due_ns: int) -> bool:
@@ -380,8 +413,8 @@ class FusionStage:
     """``ekf_fusion`` in the offline runner: ``/tracker/point``, ``/imu/data`` and
     ``/joint_states`` in, each estimate recorded on ``/fusion/odom`` (an :class:`SmrEstimate`).
 
-    ``/tracker/status`` is not needed: a trigger without ``/tracker/point`` is a sample
-    without a point, known once a sample of a later trigger arrives (or at
+    ``/tracker/status`` gives the distance phases; a trigger without ``/tracker/point`` is a
+    sample without a point, known once a sample of a later trigger arrives (or at
     :meth:`flush`).
     ``/tracker/point`` comes from the runner's ``CompensatorStage`` through :meth:`tap`.
 
@@ -417,7 +450,9 @@ class FusionStage:
 
     def on_sample(self, topic: str, stamp_s: float, value: Any, k: int) -> None:
         if topic == '/tracker/status':
-            return  # the runner's points say which trigger has none (class docstring)
+            # Only its distance phase: the runner's points say which trigger has none.
+            self.front_end.distance_phase(value[2])
+            return
         self._advance(k)
         front = self.front_end
         stamp_ns = self._clock.stamp_ns(self.index_of(stamp_s))
