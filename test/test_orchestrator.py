@@ -23,6 +23,8 @@ import yaml
 
 from trackerpose_ros import config as cfg
 from trackerpose_ros import orchestrator, wiring
+from trackerpose_ros.core.ekf import EkfParams
+from trackerpose_ros.core.point_uncertainty import PointUncertaintyParams
 from trackerpose_ros.graph import NodeSpec
 from trackerpose_ros.orchestrator import (
     Rig,
@@ -31,6 +33,7 @@ from trackerpose_ros.orchestrator import (
     child_environment,
     plan_rig,
 )
+from trackerpose_ros.schema import node_parameters
 from trackerpose_ros.wiring import node_role, wire_trigger_clock
 
 FAKE_NODE = textwrap.dedent('''\
@@ -813,3 +816,23 @@ def test_the_end_of_run_problems_are_those_of_this_rigs_nodes_only():
         DiagnosticStatus(level=DiagnosticStatus.WARN, name='/imu_publisher', message='late',
                          values=[KeyValue(key='missed', value='3')])]))
     assert health.problems() == ['/ekf_fusion: last status WARN "coasting"']
+
+
+def test_the_rig_gives_the_compensator_and_the_filter_the_heads_distance_meter(tmp_path):
+    """With --set tracker_head.distance.mode=adm alone, both went on modelling the default
+    ifm_set_by_adm tracker (its ranging σ and its zero after a break). What a config sets for
+    them is kept."""
+    config = cfg.apply_set(cfg.load_rig_config(cfg.default_config_path()),
+                           ['tracker_head.distance.mode=adm',
+                            'tracker_head.distance.adm_accuracy_constant_m=2e-5',
+                            'ekf_fusion.tracker_adm_accuracy_per_m=1e-6'])
+    plan = plan_rig(config, tmp_path)
+    written = cfg.read_yaml_file(plan.params_file, 'params')  # sections '/NODE', as rcl reads
+    params = {name.removeprefix('/') if name != '/**' else name: section
+              for name, section in written.items()}
+    compensator = node_parameters(params, 'environment_compensator')[PointUncertaintyParams]
+    fusion = node_parameters(params, 'ekf_fusion')[EkfParams]
+    assert (compensator.distance_mode, compensator.adm_accuracy_constant_m,
+            compensator.adm_accuracy_per_m) == ('adm', 2e-5, 0.3e-6)
+    assert (fusion.tracker_distance_mode, fusion.tracker_adm_accuracy_constant_m,
+            fusion.tracker_adm_accuracy_per_m) == ('adm', 2e-5, 1e-6)

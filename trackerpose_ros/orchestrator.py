@@ -58,7 +58,7 @@ from trackerpose_ros.core.params import from_mapping, param, validate
 from trackerpose_ros.graph import NODE_NAMES, TRIGGER_CLOCK
 from trackerpose_ros.rig_health import EXIT_LOCKSTEP_TIMEOUTS, HealthListener
 from trackerpose_ros.text_table import text_table
-from trackerpose_ros.wiring import node_role, set_param, wire_trigger_clock
+from trackerpose_ros.wiring import node_role, set_param, wire_tracker_model, wire_trigger_clock
 
 BAG_RECORDER = 'bag_recorder'
 TRIGGER_TOPIC = '/rig/trigger'
@@ -286,8 +286,8 @@ def plan_rig(config: Mapping[str, Any], run_dir: str | Path, *,
     compose : groups of names, optional
         Run each group in one process (:func:`compose_groups`; ``[]``: the default groups).
     """
-    config = apply_run_options(config, clock=clock, duration_s=duration_s,
-                               record_dir=record_dir, pace=pace)
+    config = wire_tracker_model(apply_run_options(config, clock=clock, duration_s=duration_s,
+                                                  record_dir=record_dir, pace=pace))
     if record_dir is not None and nodes is not None:
         nodes = [*nodes, BAG_RECORDER]
     local = select_nodes(config, nodes, exclude, remote)

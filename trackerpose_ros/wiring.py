@@ -236,3 +236,34 @@ def environment_reading_lag_s(config: Mapping[str, Any]) -> float:
     groups = node_parameters(config, 'environment_sensors')
     return ((1 + groups[LinkParams].transport_delay_samples)
             / groups[EnvironmentSensorParams].rate_hz)
+
+
+# What the compensator and the fusion filter assume about the tracker's distance meter, and the
+# tracker_head parameter each one mirrors (core.point_uncertainty.DistanceZero).
+TRACKER_MODEL = (
+    ('environment_compensator', 'uncertainty.distance_mode', 'distance.mode'),
+    ('environment_compensator', 'uncertainty.adm_accuracy_constant_m',
+     'distance.adm_accuracy_constant_m'),
+    ('environment_compensator', 'uncertainty.adm_accuracy_per_m', 'distance.adm_accuracy_per_m'),
+    ('ekf_fusion', 'tracker_distance_mode', 'distance.mode'),
+    ('ekf_fusion', 'tracker_adm_accuracy_constant_m', 'distance.adm_accuracy_constant_m'),
+    ('ekf_fusion', 'tracker_adm_accuracy_per_m', 'distance.adm_accuracy_per_m'),
+)
+
+
+def wire_tracker_model(config: Mapping[str, Any]) -> dict[str, Any]:
+    """The compensator's and the fusion filter's model of the distance meter from the emulated
+    ``tracker_head``'s (its mode and ADM accuracy), where the config does not set them: with
+    ``--set tracker_head.distance.mode=adm`` alone, both would have modelled the default
+    ``ifm_set_by_adm`` tracker. Values the config sets are kept."""
+    out = cfg.deep_merge({}, config)
+    if not _emulated(out, 'tracker_head'):
+        return out
+    for node, name, head_name in TRACKER_MODEL:
+        if node in out and has_param(out, 'tracker_head', head_name) \
+                and not has_param(out, node, name):
+            value: Any = cfg.get_param(out, 'tracker_head', head_name)
+            for part in reversed(name.split('.')):
+                value = {part: value}  # nested, as the config's own sections are
+            out = cfg.deep_merge(out, {node: {cfg.PARAMS: value}})
+    return out
