@@ -105,8 +105,9 @@ def _error_table(run: RunData, comps: dict[str, Comparison]) -> list[str]:
     lines.append('')
     lines.append('Errors are estimate − truth at equal stamps; *unmatched*: samples without a '
                  'truth sample at their stamp; *NaN*: matched samples without a value; '
-                 '*wrong frame*: messages in another frame than the rig\'s (see Problems; `-`: '
-                 f'not checked), {_wrong_frames(run, QUANTITY["truth"].topic)} of the truth.')
+                 '*wrong frame*: messages in another frame than the rig\'s (listed under '
+                 'Problems when there are any; `-`: not checked), '
+                 f'{_wrong_frames(run, QUANTITY["truth"].topic)} of the truth.')
     return lines
 
 
@@ -122,7 +123,10 @@ def _spot(run: RunData) -> list[str]:
             lines.append(f'- {name}: mean {UM_PER_M * v.mean():.2f} µm, std '
                          f'{UM_PER_M * v.std():.2f} µm, max |{name}| '
                          f'{UM_PER_M * np.abs(v).max():.2f} µm (locked samples)')
-    lines.append(f'- normalised signal: mean {np.nanmean(signal):.4f}, min {np.nanmin(signal):.4f}')
+    # The offset-corrected signal of a dark PSD scatters around 0: 3 significant digits show it
+    # (a fixed 4 decimals printed "min -0.0000").
+    lines.append(f'- normalised signal: mean {_sig(float(np.nanmean(signal)), 3)}, '
+                 f'min {_sig(float(np.nanmin(signal)), 3)}')
     return lines
 
 
