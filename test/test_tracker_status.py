@@ -99,3 +99,39 @@ def test_warm_up_is_reported_as_the_state_only():
     out = readings(device(warm_up_s=0.005), [k * 1e-3 for k in range(10)])
     assert [r.state for r in out] == [TrackerState.WARMING_UP] * 5 + [TrackerState.READY] * 5
     assert all(r.ok for r in out)
+
+
+def test_a_spot_far_off_centre_is_a_speed_warning_not_a_point():
+    """A realtime run that lost the loop put out ALL_OK points with the spot 7-10 mm off centre,
+    40-90 µm wrong (walkthrough). Beyond spot_warning_offset_m the sample is a SPEED_WARNING:
+    no point, the tracker still READY."""
+    tracker = device()
+    for k, (spot, status) in enumerate((((1.4e-3, 1.4e-3), S.ALL_OK),       # 1.98 mm
+                                        ((1.5e-3, 1.5e-3), S.SPEED_WARNING),  # 2.12 mm
+                                        ((0.0, -9e-3), S.SPEED_WARNING),
+                                        ((0.0, 0.0), S.ALL_OK))):
+        sample = tracker.trigger(k * 1e-3, 0.0 if k == 0 else 1e-3, np.zeros(2))
+        reading = tracker.read(sample, np.array(spot))
+        assert reading.status == status, spot
+        assert (reading.spherical is None) == (status != S.ALL_OK)
+        assert reading.state == TrackerState.READY
+
+
+def test_the_psd_error_at_the_warning_offset_is_below_the_angle_noise():
+    """The threshold's reason (TrackerStatusParams): the pin-cushion error of the default PSD at
+    a 2 mm spot is 1 µm on the PSD, 0.5 µm across the beam at the SMR, below the angle noise at
+    1 m (σ_az · 1 m = 2.4 µm); at 9 mm it is 91 µm on the PSD."""
+    from trackerpose_ros.core.psd import PsdParams, spot_xy
+
+    psd = PsdParams(tilt_rad=0.0)
+    offset = TrackerStatusParams().spot_warning_offset_m
+
+    def error_m(radius_m):
+        x, _ = spot_xy(radius_m / 2.0, 0.0, psd)  # the spot is twice the lateral offset
+        return x - radius_m
+
+    assert error_m(offset) == pytest.approx(psd.nonlinearity * offset ** 3
+                                            / (0.4 * psd.effective_length_m) ** 2, rel=1e-9)
+    assert error_m(offset) / 2.0 < TrackerHeadParams().encoder_noise_azimuth_rad * 1.0 / 4
+    assert error_m(offset) == pytest.approx(1e-6, rel=1e-9)
+    assert error_m(9e-3) == pytest.approx(91.1e-6, rel=1e-3)

@@ -211,10 +211,13 @@ class TrackerDevice:
         visibility = sample.visibility
         seen = not (math.isnan(spot_xy_m[0]) or math.isnan(spot_xy_m[1])) and visibility.on_target
         locked = seen and not visibility.speed_exceeded
+        off_centre = seen and math.hypot(spot_xy_m[0], spot_xy_m[1]) \
+            > self.status_params.spot_warning_offset_m
         distance_m = self.meter.update(sample.tau_s, locked, sample.raw_distance_m,
                                        sample.optical_distance_m, sample.group_distance_m)
         status = sample_status(sample.trigger_ok, seen, visibility.speed_exceeded,
-                               visibility.speed_warning, not math.isnan(distance_m))
+                               visibility.speed_warning or off_centre,
+                               not math.isnan(distance_m))
         state = tracker_state(sample.tau_s, self.status_params.warm_up_s, locked,
                               self.meter.phase)
         spherical = None

@@ -13,7 +13,9 @@ Sample status, by precedence (the first that applies):
    tracking loop follows; lock is lost, which breaks the beam for the distance meter.
 4. ``NO_DISTANCE``: the beam is on the SMR but the distance is not valid yet (IFM waiting to be
    homed, ADM acquiring, homing in progress; ``distance_modes``).
-5. ``SPEED_WARNING``: near a tracking limit (valid reading, reduced confidence).
+5. ``SPEED_WARNING``: near a tracking limit (valid reading, reduced confidence), or the PSD
+   spot more than ``spot_warning_offset_m`` off centre: the loop lags the SMR, and the angle
+   correction from the spot leaves the PSD's linear zone.
 6. ``ALL_OK``.
 
 Only ``ALL_OK`` samples are good measurements (published on ``/tracker/spherical``).
@@ -63,6 +65,13 @@ class TrackerStatusParams:
     min_trigger_interval_s: float = param(1e-3, 'shortest interval between two samples the '
                                           'tracker takes; a sooner trigger is a trigger-time '
                                           'violation', 's', low=0.0, high=10.0)
+
+    # The PSD's pin-cushion error grows as r³ (0.8 % at 8 mm, core.psd): 1 µm at a 2 mm spot
+    # offset, 0.5 µm across the beam at the SMR, below the angle noise (2.4 µm at 1 m); at 7-10
+    # mm it is 43-125 µm: a realtime run that lost the loop put out ALL_OK points 42-86 µm wrong.
+    spot_warning_offset_m: float = param(2e-3, 'PSD spot offset from centre above which a '
+                                         'sample is a SPEED_WARNING (not a good point)', 'm',
+                                         low=0.0, high=0.1)
 
     def __post_init__(self) -> None:
         validate(self)
