@@ -61,6 +61,17 @@ def _odometry(k: int, xyz) -> object:
     return msg(header=_header(k), child_frame_id='smr', pose=pose, twist=twist)
 
 
+def _point_cov(k: int, xyz, sigma_m: float) -> object:
+    """A /tracker/point_cov message: the point with an isotropic position σ."""
+    covariance = np.diag([sigma_m ** 2] * 3 + [-1.0] * 3).ravel()
+    pose = T['geometry_msgs/msg/PoseWithCovariance'](
+        pose=T['geometry_msgs/msg/Pose'](
+            position=_point(xyz),
+            orientation=T['geometry_msgs/msg/Quaternion'](x=0.0, y=0.0, z=0.0, w=1.0)),
+        covariance=covariance)
+    return T['geometry_msgs/msg/PoseWithCovarianceStamped'](header=_header(k), pose=pose)
+
+
 def _joint_state(k: int, names, position=(), effort=()) -> object:
     return T['sensor_msgs/msg/JointState'](header=_header(k, ''), name=list(names),
                                            position=np.array(position, dtype=float),
@@ -79,6 +90,7 @@ def truth_m(k: int) -> np.ndarray:
 
 MEASURED_ERROR_M = {**{k: np.array([3.0, 4.0, 0.0]) * UM for k in range(1, 9)},
                     9: np.array([0.0, 0.0, 12.0]) * UM}
+POINT_SIGMA_M = 5 * UM  # the covariance /tracker/point_cov states: NEES 1 at k = 1…8, 5.76 at 9
 
 
 def _write(bag_dir, messages: dict[str, tuple[str, list]]) -> None:
@@ -105,6 +117,9 @@ def _full_messages() -> dict[str, tuple[str, list]]:
         '/rig/truth/odom': ('nav_msgs/msg/Odometry', [(k, _odometry(k, truth_m(k)))
                                                       for k in range(10)]),
         '/tracker/point': ('geometry_msgs/msg/PointStamped', measured),
+        '/tracker/point_cov': ('geometry_msgs/msg/PoseWithCovarianceStamped', [
+            (k, _point_cov(k, truth_m(k) + MEASURED_ERROR_M[k], POINT_SIGMA_M))
+            for k in range(1, 10)]),
         '/fusion/odom': ('nav_msgs/msg/Odometry', fused),
         '/psd/centroid': ('geometry_msgs/msg/PointStamped', centroid),
         # names in another order than the report's: read by name
@@ -465,3 +480,41 @@ def test_lockstep_stalls_and_trouble_counters_on_diagnostics_are_problems(tmp_pa
     ('blocks', False), ('trigger_index', False), ('pressure_readings', False)])
 def test_trouble_counters_are_matched_on_whole_words(key, trouble):
     assert is_trouble_counter(key) is trouble
+
+
+def test_the_stated_covariance_is_checked_against_the_truth_by_nees(full_bag, tmp_path):
+    """The report said nothing of whether the uncertainty statements held (walkthrough): NEES
+    eᵀ Σ⁻¹ e per point, here 25/25 at eight instants and 144/25 at one; the fused estimate's
+    zero covariance is singular and left out."""
+    from trackerpose_ros.report.series import consistency
+
+    run = read_run(full_bag)
+    c = consistency(run.series['point_cov'], run.series['truth'])
+    assert (c.count, c.within_95) == (9, 1.0)
+    np.testing.assert_allclose([c.mean_nees, c.max_nees], [(8 + 5.76) / 9, 5.76], rtol=1e-9)
+    assert consistency(run.series['fused'], run.series['truth']) is None
+    write_report(full_bag, tmp_path / 'out')
+    summary = (tmp_path / 'out' / 'summary.md').read_text()
+    assert '| point_cov | /tracker/point_cov | 9 | 1.53 | 100.0 % | 5.76 |' in summary
+    assert '| fused | /fusion/odom | 0 | - |' in summary
+
+
+def test_the_worst_second_of_nees_is_where_the_covariance_understates_the_error():
+    """3 s at 1 kHz with NEES 1, except the second from 2.0 s, where the error is 3σ (NEES 9),
+    as after a beam break."""
+    from trackerpose_ros.report.series import COVARIANCE_LABELS, consistency
+
+    stamps = T0_NS + np.arange(3000) * STEP_NS
+    scale = np.where((stamps >= T0_NS + 1_000_000_000) & (stamps < T0_NS + 2_000_000_000),
+                     3.0, 1.0)
+    sigma = 2 * UM
+    truth = Series.from_samples(stamps, np.zeros((3000, 3)), ('x', 'y', 'z'), 'm')
+    values = np.zeros((3000, 9))
+    values[:, 0] = scale * sigma
+    values[:, [3, 6, 8]] = sigma ** 2  # cxx, cyy, czz
+    estimate = Series.from_samples(stamps, values, ('x', 'y', 'z', *COVARIANCE_LABELS), 'm')
+    c = consistency(estimate, truth)
+    np.testing.assert_allclose([c.mean_nees, c.worst_window_nees, c.max_nees],
+                               [(2000 + 9000) / 3000, 9.0, 9.0], rtol=1e-9)
+    assert c.worst_window_start_s == pytest.approx(2.0)
+    assert c.within_95 == pytest.approx(2 / 3)

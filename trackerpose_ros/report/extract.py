@@ -26,7 +26,7 @@ from trackerpose_ros.report.checks import (
     Checks,
     FrameCheck,
 )
-from trackerpose_ros.report.series import NS_PER_S, Series, rate_hz
+from trackerpose_ros.report.series import COVARIANCE_LABELS, NS_PER_S, Series, rate_hz
 
 NAN = float('nan')
 XYZ = ('x', 'y', 'z')
@@ -41,6 +41,17 @@ CLOCK_SPAN_FACTOR = 1000
 def _position(msg: Any) -> tuple[float, float, float]:
     p = msg.point if hasattr(msg, 'point') else msg.pose.pose.position
     return p.x, p.y, p.z
+
+
+# Row-major indices of xx, xy, xz, yy, yz, zz in a 6 × 6 pose covariance (geometry_msgs).
+_POSITION_COVARIANCE = (0, 1, 2, 7, 8, 14)
+
+
+def _position_with_covariance(msg: Any) -> tuple[float, ...]:
+    """Position and its covariance (``series.COVARIANCE_LABELS``) of an Odometry or a
+    PoseWithCovarianceStamped."""
+    covariance = msg.pose.covariance
+    return (*_position(msg), *(float(covariance[i]) for i in _POSITION_COVARIANCE))
 
 
 def _by_name(names: Sequence[str], values: Sequence[float], wanted: Sequence[str]) -> list[float]:
@@ -80,8 +91,11 @@ QUANTITIES: tuple[Quantity, ...] = (
     Quantity('spherical', '/tracker/spherical', 'sensor_msgs/msg/JointState',
              'raw spherical measurement (nominal index n0) in tracker coordinates', XYZ, 'm',
              _spherical_point),
-    Quantity('fused', '/fusion/odom', 'nav_msgs/msg/Odometry', 'EKF fused position', XYZ, 'm',
-             _position),
+    Quantity('point_cov', '/tracker/point_cov', 'geometry_msgs/msg/PoseWithCovarianceStamped',
+             'compensated tracker point with its covariance', XYZ + COVARIANCE_LABELS, 'm',
+             _position_with_covariance),
+    Quantity('fused', '/fusion/odom', 'nav_msgs/msg/Odometry', 'EKF fused position',
+             XYZ + COVARIANCE_LABELS, 'm', _position_with_covariance),
     Quantity('centroid', '/psd/centroid', 'geometry_msgs/msg/PointStamped',
              'PSD spot centroid (NaN without lock) and normalised signal', ('x', 'y', 'signal'),
              'm', _position),

@@ -149,3 +149,64 @@ def lock_fraction(x: np.ndarray) -> float:
     """Share of centroid samples with a finite position (NaN: the signal was below lock)."""
     x = np.asarray(x, dtype=float)
     return float(np.isfinite(x).mean()) if len(x) else float('nan')
+
+
+# The 95 % quantile of χ² with 3 degrees of freedom (NIST/SEMATECH e-Handbook of Statistical
+# Methods, table 1.3.6.7.4): a consistent 3-D error falls within it 95 % of the time.
+CHI2_3_DOF_95 = 7.814727903251178
+# Labels of the position covariance columns a covariance-carrying series has after x, y, z.
+COVARIANCE_LABELS = ('cxx', 'cxy', 'cxz', 'cyy', 'cyz', 'czz')
+
+
+@dataclass(frozen=True)
+class Consistency:
+    """How well an estimate's stated position covariance covers its error against truth.
+
+    NEES (normalised estimation error squared) ``eᵀ Σ⁻¹ e`` per matched sample: a consistent
+    3-D estimate has mean 3 and 95 % of its samples within :data:`CHI2_3_DOF_95`. The worst
+    window is the ``window_s`` with the largest mean (a beam break shows there).
+    """
+
+    count: int
+    mean_nees: float
+    within_95: float
+    max_nees: float
+    worst_window_nees: float
+    worst_window_start_s: float
+
+
+def nees(estimate: Series, truth: Series, tolerance_ns: int = 0) -> tuple[np.ndarray, np.ndarray]:
+    """Stamps [ns] and NEES of the estimate's samples with a truth sample, a finite position
+    and a finite positive definite covariance (columns :data:`COVARIANCE_LABELS`)."""
+    ia, ib = match_stamps(estimate.stamps_ns, truth.stamps_ns, tolerance_ns)
+    error = estimate.values[ia, :3] - truth.values[ib, :3]
+    xx, xy, xz, yy, yz, zz = (estimate.column(label)[ia] for label in COVARIANCE_LABELS)
+    covariance = np.stack([np.stack([xx, xy, xz], -1), np.stack([xy, yy, yz], -1),
+                           np.stack([xz, yz, zz], -1)], -2)
+    usable = np.all(np.isfinite(error), axis=1) \
+        & np.all(np.isfinite(covariance), axis=(1, 2))
+    usable[usable] &= np.all(np.linalg.eigvalsh(covariance[usable]) > 0.0, axis=1)
+    e = error[usable]
+    values = np.einsum('ni,ni->n', e, np.linalg.solve(covariance[usable], e[..., None])[..., 0])
+    return estimate.stamps_ns[ia][usable], values
+
+
+def consistency(estimate: Series, truth: Series, window_s: float = 1.0,
+                tolerance_ns: int = 0) -> Consistency | None:
+    """:class:`Consistency` of ``estimate`` against ``truth``; ``None`` without a usable
+    sample. Windows of ``window_s`` from the first usable stamp; only windows with at least a
+    tenth of the samples a full window could have count as worst."""
+    stamps, values = nees(estimate, truth, tolerance_ns)
+    if len(values) == 0:
+        return None
+    window = ((stamps - stamps[0]) // round(window_s * NS_PER_S)).astype(int)
+    counts = np.bincount(window)
+    means = np.bincount(window, weights=values) / np.maximum(counts, 1)
+    span_s = max((stamps[-1] - stamps[0]) / NS_PER_S, window_s)
+    full = len(values) * window_s / span_s
+    means[counts < max(1.0, 0.1 * full)] = -np.inf
+    worst = int(np.argmax(means))
+    return Consistency(len(values), float(values.mean()),
+                       float(np.mean(values <= CHI2_3_DOF_95)), float(values.max()),
+                       float(means[worst]), (stamps[0] + worst * round(window_s * NS_PER_S))
+                       / NS_PER_S)

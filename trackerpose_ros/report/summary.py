@@ -8,7 +8,14 @@ import numpy as np
 
 from trackerpose_ros.report.checks import EXPECTED_FRAMES
 from trackerpose_ros.report.extract import QUANTITY, RunData, TopicSummary
-from trackerpose_ros.report.series import NS_PER_S, Comparison, compare, lock_fraction
+from trackerpose_ros.report.series import (
+    CHI2_3_DOF_95,
+    NS_PER_S,
+    Comparison,
+    compare,
+    consistency,
+    lock_fraction,
+)
 
 # Position estimates compared with /rig/truth/odom, in report order: raw, compensated, fused.
 ESTIMATES = ('spherical', 'measured', 'fused')
@@ -111,6 +118,34 @@ def _error_table(run: RunData, comps: dict[str, Comparison]) -> list[str]:
     return lines
 
 
+# Estimates that state a position covariance, checked against the truth (report.series.nees).
+COVARIANCE_ESTIMATES = ('point_cov', 'fused')
+
+
+def _consistency_table(run: RunData) -> list[str]:
+    if not run.has('truth'):
+        return [f'No check: {run.missing.get("truth")}.']
+    lines = ['| estimate | topic | matched | mean NEES | within χ²₃ 95 % | max NEES '
+             '| worst 1 s: mean NEES (from [s]) |', '|---|---|---:|---:|---:|---:|---|']
+    for key in COVARIANCE_ESTIMATES:
+        if not run.has(key):
+            lines.append(f'| {key} | {QUANTITY[key].topic} | 0 | - | - | - | - |')
+            continue
+        c = consistency(run.series[key], run.series['truth'])
+        if c is None:
+            lines.append(f'| {key} | {QUANTITY[key].topic} | 0 | - | - | - | - |')
+            continue
+        lines.append(f'| {key} | {QUANTITY[key].topic} | {c.count} | {c.mean_nees:.2f} '
+                     f'| {100 * c.within_95:.1f} % | {c.max_nees:.3g} '
+                     f'| {c.worst_window_nees:.2f} ({c.worst_window_start_s:.3f}) |')
+    lines.append('')
+    lines.append('NEES = eᵀ Σ⁻¹ e of the position error e at equal stamps with the covariance Σ '
+                 'the message states (samples with a non-finite or singular one left out). A '
+                 f'consistent estimate has mean 3 and 95 % within {CHI2_3_DOF_95:.2f}; more '
+                 'means the stated uncertainty is too small (the worst second shows where).')
+    return lines
+
+
 def _spot(run: RunData) -> list[str]:
     if not run.has('centroid'):
         return [f'No spot trace: {run.missing["centroid"]}.']
@@ -175,6 +210,8 @@ def markdown(run: RunData, comps: dict[str, Comparison], figures: list[str]) -> 
              '## Topics', '', *_topic_table(run), '',
              f'## Position error against {QUANTITY["truth"].topic}', '',
              *_error_table(run, comps), '',
+             f'## Stated uncertainty against {QUANTITY["truth"].topic}', '',
+             *_consistency_table(run), '',
              f'## PSD spot ({QUANTITY["centroid"].topic})', '', *_spot(run), '',
              '## Controller effort', '', *_levels(run, ('voltage', 'current'), rms=True,
                                                 digits=EFFORT_DIGITS), '',
