@@ -266,3 +266,42 @@ def test_the_distance_zero_follows_the_phases_of_each_mode():
         zero.observe(DistancePhase.HOMING)
         homed = 0.0 if mode == 'adm' else PointUncertaintyParams().ifm_sigma_m
         assert zero.sigma_m(4.0) == homed
+
+
+def test_the_calibrations_own_uncertainty_matches_the_spread_of_perturbed_calibrations():
+    """The sphere offset, elevation offset, rotation and translation σ of a calibration file
+    (before, left out: in the calibrated errors scenario points had NEES 5.2, walkthrough)
+    against the exact transform: 2000 compensators whose calibration is drawn from those σ
+    scatter one raw sample by the covariance the propagation adds."""
+    from trackerpose_ros.core.compensation import SphereCalibration
+
+    sigma = (30e-6, 50e-6, 40e-6, 60e-6, 20e-6, 10e-6, 30e-6)  # b_el, rotation, translation
+    nominal = dict(elevation_bias_rad=4e-3, rotation_vector_rad=(0.02, -0.03, 0.05),
+                   translation_m=(0.01, 0.0, 0.002))
+    uncertainty = PointUncertaintyParams(temperature_sigma_c=0.0, pressure_sigma_pa=0.0,
+                                         humidity_sigma=0.0)
+    raw = (7.0, -0.4, 0.5)
+
+    def compensator(sphere_sigma, frame_sigma, **frame):
+        return air_compensator(uncertainty, Calibration(
+            sphere=SphereCalibration(offset_m=30e-6 + frame.pop('offset', 0.0),
+                                     uncertainty_m=sphere_sigma),
+            coordinates=CoordinateCalibration(**{**nominal, **frame}, sigma=frame_sigma)))
+
+    added = compensator(10e-6, sigma).covariance(*raw) \
+        - compensator(0.0, (0.0,) * 7).covariance(*raw)
+    rng = np.random.default_rng(11)
+    points = []
+    for _ in range(2000):
+        d = rng.standard_normal(8) * np.array([10e-6, *sigma])
+        points.append(compensator(0.0, (0.0,) * 7, offset=d[0],
+                                  elevation_bias_rad=nominal['elevation_bias_rad'] + d[1],
+                                  rotation_vector_rad=tuple(np.add(nominal['rotation_vector_rad'],
+                                                                   d[2:5])),
+                                  translation_m=tuple(np.add(nominal['translation_m'], d[5:8]))
+                                  ).compensate(0.0, *raw))
+    sample = np.cov(np.array(points).T)
+    # Whitened by the propagated covariance the sample covariance is I within sampling error
+    # (±3 % on the diagonal for 2000 draws).
+    w = np.linalg.inv(np.linalg.cholesky(added))
+    np.testing.assert_allclose(w @ sample @ w.T, np.eye(3), atol=0.12)

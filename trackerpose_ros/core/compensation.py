@@ -42,6 +42,7 @@ from trackerpose_ros.core.point_uncertainty import (
     distance_sigma_m,
     factor_gradient,
     factor_sigma,
+    frame_covariance,
 )
 from trackerpose_ros.core.quaternion import matrix_from_rotvec
 from trackerpose_ros.core.refractive_index import (
@@ -56,7 +57,7 @@ from trackerpose_ros.core.refractive_index import (
     edlen_index,
 )
 from trackerpose_ros.core.regression_index import relative_bias, term_count
-from trackerpose_ros.core.spherical import point_covariance
+from trackerpose_ros.core.spherical import point_covariance, spherical_to_cartesian
 
 # CONTRACT.md: n0 is Ciddor at 20 °C, 101 325 Pa, 50 % RH; used until the first readings arrive.
 NOMINAL_CONDITIONS = {'temperature': 20.0, 'pressure': 101325.0, 'humidity': 0.5,
@@ -525,13 +526,22 @@ class EnvironmentCompensator:
                 lambda t, p, h: index_factor(self._params, self.calibration, t, p, h)[0], air)
             deviation = 0.0 if self._read is None else self._read[1] - factor
             self._sigma_factor = factor_sigma(u, gradient, deviation, self._manual_air())
-        covariance = point_covariance(self.distance_m(distance_m), azimuth_rad,
-                                      elevation_rad - self._elevation_bias_rad,
+        c = self.calibration
+        length = self.distance_m(distance_m)
+        elevation = elevation_rad - self._elevation_bias_rad
+        sigma_el = u.elevation_sigma_rad if c.coordinates is None \
+            else math.hypot(u.elevation_sigma_rad, c.coordinates.sigma[0])
+        covariance = point_covariance(length, azimuth_rad, elevation,
                                       distance_sigma_m(u, distance_m, factor, self._sigma_factor,
-                                                       self.zero.sigma_m(distance_m)),
-                                      u.azimuth_sigma_rad, u.elevation_sigma_rad)
+                                                       self.zero.sigma_m(distance_m),
+                                                       c.sphere.uncertainty_m if c.sphere
+                                                       else 0.0),
+                                      u.azimuth_sigma_rad, sigma_el)
         if self._rotation is not None:
             covariance = self._rotation @ covariance @ self._rotation.T
+            rotated = self._rotation @ spherical_to_cartesian(length, azimuth_rad, elevation)
+            covariance = covariance + frame_covariance(rotated, c.coordinates.sigma[1:4],
+                                                       c.coordinates.sigma[4:7])
         return covariance
 
     def _manual_air(self) -> tuple[bool, ...]:

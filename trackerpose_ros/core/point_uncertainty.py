@@ -19,9 +19,15 @@ model (``f = n0 / n``, and ``n`` moves by ≈ −0.93 ppm/K, +0.27 ppm/hPa and �
 difference between the applied factor and that of the readings (the weather monitor's
 ``read_only`` mode, or its update threshold).
 
+*The calibrations' own uncertainty* (GUM type B, from the calibration file): the reflector
+offset's ``σ_δ`` adds to the distance, ``σ_L² += σ_δ²``; the elevation offset's to the elevation,
+``σ_el² += σ_b²``; the frame's rotation ``σ_r`` and translation ``σ_t`` (:func:`frame_covariance`)
+move ``p = R s + t`` by ``δr × R s + δt``. Each is constant over a run, as the distance zero.
+
 Not included: the PSD part of the direction (spot noise over ``2 g L``: ≈ 0.7 µm lateral for
 the S1880's 1.4 µm, against ``L σ_az`` = 2.4 µm at 1 m), the notch filters (a 0.25 Hz wide
-notch of a 500 Hz band) and the calibration's own uncertainties.
+notch of a 500 Hz band), the illumination calibration's uncertainty and the correlations
+between the fitted frame parameters (the calibration files keep only their σ).
 
 *The distance zero* (:class:`DistanceZero`). An IFM measures from the distance it was last set
 to: after a beam break an ``ifm_set_by_adm`` tracker sets it to one ADM reading, and homing sets
@@ -167,11 +173,25 @@ def factor_sigma(params: PointUncertaintyParams, gradient: np.ndarray,
 
 
 def distance_sigma_m(params: PointUncertaintyParams, raw_distance_m: float, factor: float,
-                     sigma_factor: float, zero_sigma_m: float = 0.0) -> float:
+                     sigma_factor: float, zero_sigma_m: float = 0.0,
+                     offset_sigma_m: float = 0.0) -> float:
     """Standard uncertainty [m] of the compensated distance ``L_raw · f − δ``, the raw distance
-    measured from a zero of standard uncertainty ``zero_sigma_m`` (:class:`DistanceZero`)."""
+    measured from a zero of standard uncertainty ``zero_sigma_m`` (:class:`DistanceZero`), the
+    reflector offset ``δ`` known to ``offset_sigma_m``."""
     return math.hypot(factor * ranging_sigma_m(params, raw_distance_m),
-                      factor * zero_sigma_m, raw_distance_m * sigma_factor)
+                      factor * zero_sigma_m, raw_distance_m * sigma_factor, offset_sigma_m)
+
+
+def frame_covariance(rotated_point_m: np.ndarray, rotation_sigma_rad: np.ndarray,
+                     translation_sigma_m: np.ndarray) -> np.ndarray:
+    """Covariance (3, 3) [m²] the uncertainty of a calibrated frame adds to ``p = R s + t``
+    (first order): a small rotation error ``δr`` (in ``tracker``) moves it by ``δr × R s``, a
+    translation error by ``δt``: ``[Rs]× diag(σ_r²) [Rs]×ᵀ + diag(σ_t²)``, ``rotated_point_m``
+    being ``R s``."""
+    x, y, z = np.asarray(rotated_point_m, dtype=float)
+    cross = np.array([[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]])
+    return cross @ np.diag(np.square(rotation_sigma_rad)) @ cross.T \
+        + np.diag(np.square(translation_sigma_m))
 
 
 class DistanceZero:
