@@ -1,4 +1,4 @@
-"""A trigger consumer tells a stalled rig clock from the end of a run: no trigger for 1 s while
+"""A trigger consumer tells a stalled rig clock from the end of a run: no trigger for 3 s while
 the trigger clock is still there raises the stall alarm; once it has gone, nothing does (every
 normal run used to end with a false 'rig clock stalled?' WARN in each consumer)."""
 
@@ -48,17 +48,17 @@ def test_a_gone_trigger_clock_is_the_end_of_a_run_not_a_stall(rig, probe, ros_se
     for _ in range(4):
         trigger()
     probe.wait_for('/imu/data', 2, timeout_s=10.0)
-    # Stalled: the trigger clock is there but sends nothing for 1.6 s.
-    time.sleep(1.6)
+    # Stalled: the trigger clock is there but sends nothing for longer than the watchdog.
+    time.sleep(TRIGGER_TIMEOUT_S + 0.6)
     probe.wait_until(lambda: imu_status(probe)[0] == 1, timeout_s=5.0,
                      what='the stall counted once')
     trigger()
     trigger()
     probe.wait_until(lambda: 'stalled' not in imu_status(probe)[1], timeout_s=5.0,
                      what='the stall alarm cleared by the next trigger')
-    # The end: the trigger clock goes away; 1.6 s later nothing more is counted or raised.
+    # The end: the trigger clock goes away; later nothing more is counted or raised.
     ros_session.call(ros_session.node.destroy_publisher, publisher)
-    time.sleep(1.6)
+    time.sleep(TRIGGER_TIMEOUT_S + 0.6)
     seen = len(probe.messages('/diagnostics'))
     probe.wait_until(lambda: len(probe.messages('/diagnostics')) > seen + 1, timeout_s=5.0,
                      what='two more statuses')
@@ -95,7 +95,7 @@ def test_rig_time_past_the_last_trigger_is_the_end_of_a_run(rig, probe, ros_sess
         trigger()
     probe.wait_for('/imu/data', 2, timeout_s=10.0)
     # Stalled: the rig time stays at the last trigger.
-    time.sleep(1.6)
+    time.sleep(TRIGGER_TIMEOUT_S + 0.6)
     probe.wait_until(lambda: imu_status(probe)[0] == 1, timeout_s=5.0,
                      what='the stall with the rig time at the last trigger counted')
     trigger()
@@ -104,7 +104,7 @@ def test_rig_time_past_the_last_trigger_is_the_end_of_a_run(rig, probe, ros_sess
                      what='the stall alarm cleared by the next trigger')
     # The end: the rig time one period past the last trigger, the publisher still there.
     ros_session.call(clock_pub.publish, Clock(clock=time_msg(T0_NS + k * PERIOD_NS)))
-    time.sleep(1.6)
+    time.sleep(TRIGGER_TIMEOUT_S + 0.6)
     seen = len(probe.messages('/diagnostics'))
     probe.wait_until(lambda: len(probe.messages('/diagnostics')) > seen + 1, timeout_s=5.0,
                      what='two more statuses')

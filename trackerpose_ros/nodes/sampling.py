@@ -22,8 +22,11 @@ from trackerpose_ros.nodes.diagnostics import Diagnostics
 from trackerpose_ros.nodes.params import ParameterError, declare_dataclass
 from trackerpose_ros.nodes.qos import TRIGGER_QOS
 
-# Wall time without a trigger (after the first) that counts as a stalled rig clock.
-TRIGGER_TIMEOUT_S = 1.0
+# Wall time without a trigger (after the first) that counts as a stalled rig clock. Above the
+# trigger clock's default lockstep_timeout_s (2 s): a lockstep trigger may wait that long for the
+# outputs of the one before (at 1 s a normal run now and then counted a stall, walkthrough); a
+# lockstep stall is the trigger clock's to count (lockstep_timeouts).
+TRIGGER_TIMEOUT_S = 3.0
 
 
 class TriggerInput:

@@ -41,8 +41,8 @@ DRAIN_SETTLE_S = 1.0
 # publisher goes [s of wall time]. Across processes these Fast DDS wheels acknowledge only
 # on the writer's next heartbeat: measured, wait_for_all_acked ran out 0.86-1.0 s of a 1 s
 # timeout after every run, so the wait is in effect a sleep. It must stay well below the
-# consumers' stall watchdog (nodes.sampling.TRIGGER_TIMEOUT_S, 1 s): at 1 s the two raced and
-# a consumer now and then called the end of a run a stall. The samples were sent already; the
+# consumers' stall watchdog (nodes.sampling.TRIGGER_TIMEOUT_S): when it was 1 s, the two raced
+# and a consumer now and then called the end of a run a stall. The samples were sent already; the
 # acknowledgement only guards a retransmission, which localhost rarely needs.
 END_OF_RUN_ACK_S = 0.25
 
@@ -210,8 +210,9 @@ class TriggerClockNode(Node):
             # leaves it at the last trigger), and the trigger publisher goes. The first is
             # what they rely on: a publisher's going reached another process only after more
             # than 0.75 s now and then (CI). Both come before the drain: waiting for pipelined
-            # outputs that never come takes up to DRAIN_SETTLE_S, as long as the consumers'
-            # 1 s watchdog. The final rig time also brings every node's clock to the end.
+            # outputs that never come takes up to DRAIN_SETTLE_S, which adds to the silence
+            # the consumers' watchdog sees. The final rig time also brings every node's clock
+            # to the end.
             self.clock_pub.publish(ClockMsg(clock=time_msg(self.clock.stamp_ns(k))))
             self.trigger_pub.wait_for_all_acked(Duration(seconds=END_OF_RUN_ACK_S))
             self.destroy_publisher(self.trigger_pub)
