@@ -836,3 +836,31 @@ def test_the_rig_gives_the_compensator_and_the_filter_the_heads_distance_meter(t
             compensator.adm_accuracy_per_m) == ('adm', 2e-5, 0.3e-6)
     assert (fusion.tracker_distance_mode, fusion.tracker_adm_accuracy_constant_m,
             fusion.tracker_adm_accuracy_per_m) == ('adm', 2e-5, 1e-6)
+
+
+@pytest.mark.parametrize('script, reason', [
+    ('#!/usr/bin/env python3\n', 'Permission denied (chmod +x it, or give the interpreter'),
+    (None, 'No such file or directory')])
+def test_a_replacement_that_cannot_be_started_is_one_error_line(ros_domain, tmp_path, script,
+                                                                reason):
+    """A --replace command that is not executable (a common mistake) or does not exist ended the
+    rig with a Python traceback."""
+    command = tmp_path / 'my_fusion.py'
+    if script is not None:
+        command.write_text(script)  # not chmod +x
+    result = subprocess.run(
+        [sys.executable, '-m', 'trackerpose_ros.cli', 'rig', '--nodes', 'ekf_fusion',
+         '--replace', f'ekf_fusion={command}'], capture_output=True, text=True, timeout=120,
+        cwd=tmp_path)
+    assert result.returncode == 1
+    assert 'Traceback' not in result.stderr
+    assert f'error: node ekf_fusion: cannot start {command}: {reason}' in result.stderr
+
+
+@pytest.mark.parametrize('options', [{'exclude': ['ekf_fusion']}, {'nodes': ['tracker_head']},
+                                     {'remote': ['ekf_fusion']}])
+def test_a_replacement_left_out_by_another_option_is_refused(tmp_path, options):
+    """--exclude ekf_fusion --replace ekf_fusion=... started no ekf_fusion at all, silently."""
+    config = cfg.load_rig_config(cfg.default_config_path())
+    with pytest.raises(ValueError, match=r'--replace ekf_fusion: not started here'):
+        plan_rig(config, tmp_path, commands={'ekf_fusion': 'python my_fusion.py'}, **options)

@@ -303,6 +303,11 @@ def plan_rig(config: Mapping[str, Any], run_dir: str | Path, *,
     config = wire_trigger_clock(config, [*local, *remote],
                                 extra_trigger_subscribers + int(record_dir is not None))
     _names('--replace', sorted(commands), config)
+    idle = sorted(set(commands) - set(local))
+    if idle:
+        # --exclude, --remote or --nodes leave them out: the replacement would silently not run.
+        raise ValueError(f'--replace {", ".join(idle)}: not started here (left out by '
+                         '--nodes, --exclude or --remote); drop one of the options')
     shared_keys = sorted({'command', 'samples_trigger', 'lockstep_output'}
                          & set(config.get(cfg.SHARED, {})))
     if shared_keys:
@@ -964,10 +969,16 @@ class Rig:
         if child.restarts:
             self.say(f'restarting {name} ({child.restarts}/{child.launch.restart.restart_limit})')
         child.up = False
-        child.proc = subprocess.Popen(
-            child.launch.argv, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE,
-            stderr=subprocess.STDOUT, env=child_environment(), start_new_session=True,
-            preexec_fn=_die_with_parent(os.getpid()))
+        try:
+            child.proc = subprocess.Popen(
+                child.launch.argv, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE,
+                stderr=subprocess.STDOUT, env=child_environment(), start_new_session=True,
+                preexec_fn=_die_with_parent(os.getpid()))
+        except OSError as exc:  # no such file, not executable (a --replace command)
+            hint = ' (chmod +x it, or give the interpreter: python FILE)' \
+                if isinstance(exc, PermissionError) else ''
+            raise RigError(f'node {name}: cannot start {shlex.join(child.launch.argv[:1])}: '
+                           f'{exc.strerror}{hint}') from None
         child.pids.append(child.proc.pid)
         self._pump.add(name, child.proc.stdout, self.log_path(name))
 
