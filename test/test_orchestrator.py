@@ -864,3 +864,27 @@ def test_a_replacement_left_out_by_another_option_is_refused(tmp_path, options):
     config = cfg.load_rig_config(cfg.default_config_path())
     with pytest.raises(ValueError, match=r'--replace ekf_fusion: not started here'):
         plan_rig(config, tmp_path, commands={'ekf_fusion': 'python my_fusion.py'}, **options)
+
+
+def test_a_replaced_node_takes_parameters_of_its_own_in_lockstep(tmp_path):
+    """--set ekf_fusion.alpha=0.3 with --replace ekf_fusion=... was refused in lockstep: the
+    wiring checked the replacement's section against our ekf_fusion's parameters."""
+    config = cfg.apply_set(cfg.load_rig_config(cfg.default_config_path()),
+                           ['ekf_fusion.alpha=0.3'])
+    plan = plan_rig(config, tmp_path, clock='lockstep',
+                    commands={'ekf_fusion': 'python my_ekf.py'})
+    assert cfg.get_param(plan.config, 'ekf_fusion', 'alpha') == 0.3
+    assert 'alpha: 0.3' in plan.params_file.read_text()
+
+
+@pytest.mark.parametrize('exclude, waits', [([], True), (['mirror_controller'], False)])
+def test_the_head_waits_for_commands_in_lockstep_only_with_a_controller_in_the_rig(
+        tmp_path, exclude, waits):
+    """With mirror_controller excluded (yours runs outside the rig) the head waited
+    command_timeout_s for every trigger: 54 triggers in 53.5 s (walkthrough)."""
+    config = cfg.load_rig_config(cfg.default_config_path())
+    plan = plan_rig(config, tmp_path, clock='lockstep', exclude=exclude)
+    assert cfg.get_param(plan.config, 'tracker_head', 'wait_for_command') is waits
+    remote = plan_rig(config, tmp_path / 'remote', clock='lockstep',
+                      remote=['mirror_controller'])
+    assert cfg.get_param(remote.config, 'tracker_head', 'wait_for_command') is True

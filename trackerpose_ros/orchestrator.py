@@ -286,13 +286,19 @@ def plan_rig(config: Mapping[str, Any], run_dir: str | Path, *,
     compose : groups of names, optional
         Run each group in one process (:func:`compose_groups`; ``[]``: the default groups).
     """
-    config = wire_tracker_model(apply_run_options(config, clock=clock, duration_s=duration_s,
-                                                  record_dir=record_dir, pace=pace))
+    config = apply_run_options(config, clock=clock, duration_s=duration_s,
+                               record_dir=record_dir, pace=pace)
+    commands = dict(commands or {})
+    _names('--replace', sorted(commands), config)
+    for name, command in commands.items():
+        # As a "command:" in its section: the wiring then leaves the replaced node's
+        # parameters alone (they are the user's, not checked against our node's).
+        config = cfg.deep_merge(config, {name: {'command': command}})
+    config = wire_tracker_model(config)
     if record_dir is not None and nodes is not None:
         nodes = [*nodes, BAG_RECORDER]
     local = select_nodes(config, nodes, exclude, remote)
     remote = _names('--remote', remote, config)
-    commands = dict(commands or {})
     for name in local:
         section = config.get(name) or {}
         if (name in commands or section.get('command')) and 'samples_trigger' not in section:
@@ -302,7 +308,6 @@ def plan_rig(config: Mapping[str, Any], run_dir: str | Path, *,
     # The recorder subscribes to every topic, /rig/trigger included: wait for it too.
     config = wire_trigger_clock(config, [*local, *remote],
                                 extra_trigger_subscribers + int(record_dir is not None))
-    _names('--replace', sorted(commands), config)
     idle = sorted(set(commands) - set(local))
     if idle:
         # --exclude, --remote or --nodes leave them out: the replacement would silently not run.

@@ -103,7 +103,10 @@ def wire_trigger_clock(config: Mapping[str, Any], participants: Iterable[str],
                                                                'wait_for_command'):
         # The command stamped t_k must drive the motors over [t_k, t_k+1] whatever the arrival
         # order: the head waits for it (only in closed_loop pointing; ideal mode ignores it).
-        out = set_param(out, 'tracker_head', 'wait_for_command', True)
+        # Not when no mirror_controller takes part (--exclude it and run yours outside the
+        # rig): the head would wait command_timeout_s at every trigger, 1 trigger/s.
+        out = set_param(out, 'tracker_head', 'wait_for_command',
+                        'mirror_controller' in participants)
     head_delay = _stamp_lag_triggers(out, 'tracker_head')
     if lockstep and head_delay and 'mirror_controller' in out \
             and not has_param(out, 'mirror_controller', 'distance_lag_triggers'):
