@@ -888,3 +888,46 @@ def test_the_head_waits_for_commands_in_lockstep_only_with_a_controller_in_the_r
     remote = plan_rig(config, tmp_path / 'remote', clock='lockstep',
                       remote=['mirror_controller'])
     assert cfg.get_param(remote.config, 'tracker_head', 'wait_for_command') is True
+
+
+STAMPS_WITH_NOW = '''
+import rclpy
+from geometry_msgs.msg import PointStamped
+from nav_msgs.msg import Odometry
+from rclpy.node import Node
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+
+rclpy.init()
+node = Node('ekf_fusion')
+qos = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
+out = node.create_publisher(Odometry, '/fusion/odom', qos)
+
+
+def on_point(msg):
+    odom = Odometry()
+    odom.header.stamp = node.get_clock().now().to_msg()  # the mistake: not msg.header.stamp
+    odom.header.frame_id = 'tracker'
+    out.publish(odom)
+
+
+node.create_subscription(PointStamped, '/tracker/point', on_point, qos)
+rclpy.spin(node)
+'''
+
+
+@pytest.mark.integration
+def test_a_lockstep_output_stamped_with_now_is_named_in_the_stall_warning(ros_domain, tmp_path):
+    """A replacement that stamped /fusion/odom with its clock's now() stalled lockstep 2 s per
+    trigger with only 'lockstep: no [/fusion/odom]' (walkthrough): the warning now says the
+    topic comes, stamped before the trigger it is awaited for."""
+    script = tmp_path / 'my_fusion.py'
+    script.write_text(STAMPS_WITH_NOW)
+    result = subprocess.run(
+        [sys.executable, '-m', 'trackerpose_ros.cli', 'rig', '--clock', 'lockstep',
+         '--duration', '0.03', '--set', 'trigger_clock.lockstep_timeout_s=0.3',
+         '--replace', f'ekf_fusion={sys.executable} {script}'],
+        capture_output=True, text=True, timeout=180, cwd=tmp_path)
+    assert result.returncode == 3, result.stdout[-2000:] + result.stderr[-2000:]
+    assert "lockstep: no ['/fusion/odom']" in result.stdout
+    assert 'its newest stamped' in result.stdout and 'not the node clock' in result.stdout, \
+        result.stdout[-3000:]

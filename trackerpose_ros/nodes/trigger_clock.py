@@ -23,6 +23,7 @@ from sensor_msgs.msg import TimeReference
 
 from trackerpose_ros.cdr import header_stamp_ns
 from trackerpose_ros.core.clock import (
+    NS_PER_S,
     LockstepBarrier,
     RigTiming,
     TriggerClock,
@@ -65,6 +66,7 @@ class TriggerClockNode(Node):
         self.barrier = LockstepBarrier(self.params.lockstep_wait_topics,
                                        self.params.lockstep_pipelined_topics)
         self._arrival = threading.Condition()
+        self._last_output_ns: dict[str, int] = {}  # each lockstep topic's newest stamp
         self._subscribed: dict[str, Subscription] = {}
         self._waiting_topics = (set(self.params.lockstep_wait_topics)
                                 if self.params.mode == 'lockstep' else set())
@@ -97,10 +99,28 @@ class TriggerClockNode(Node):
             self._subscribe_timer.cancel()
 
     def _on_output(self, topic: str, raw: bytes) -> None:
+        stamp_ns = header_stamp_ns(raw)
         with self._arrival:
-            if not self.barrier.arrive(topic, header_stamp_ns(raw)):
+            self._last_output_ns[topic] = max(stamp_ns, self._last_output_ns.get(topic, stamp_ns))
+            if not self.barrier.arrive(topic, stamp_ns):
                 self.diagnostics.count('future_stamps')
             self._arrival.notify()
+
+    def _stamp_hints(self, missing: set[str], stamp_ns: int | None,
+                     previous_ns: int | None) -> str:
+        """Why a lockstep output may be missing: it comes, but stamped before the trigger it is
+        awaited for (a node of your own stamping with its clock's now(), which under
+        use_sim_time is the 100 Hz /clock, instead of the trigger instant t_k)."""
+        hints = []
+        for topic in sorted(missing):
+            awaited = previous_ns if topic in self.barrier.pipelined else stamp_ns
+            last = self._last_output_ns.get(topic)
+            if awaited is not None and last is not None and last < awaited:
+                behind = round((awaited - last) * self.timing.trigger_rate_hz / NS_PER_S)
+                hints.append(f'{topic} comes, its newest stamped {behind} trigger(s) before the '
+                             'awaited one: it must carry the instant t_k of the trigger it '
+                             'answers (CONTRACT: Time), not the node clock\'s now()')
+        return '; ' + '; '.join(hints) if hints else ''
 
     def _unmatched_outputs(self) -> list[str]:
         """Lockstep outputs not yet subscribed, or whose subscription has no matched
@@ -152,10 +172,12 @@ class TriggerClockNode(Node):
                 if remaining <= 0:
                     self.diagnostics.count('lockstep_timeouts')
                     self.diagnostics.status(WARN, f'lockstep stall at trigger {k}')
+                    missing = self.barrier.missing(stamp, previous_ns)
                     self.get_logger().warning(
-                        f'lockstep: no {sorted(self.barrier.missing(stamp, previous_ns))} '
+                        f'lockstep: no {sorted(missing)} '
                         f'for trigger {k} (pipelined: {previous}) '
-                        f'after {self.params.lockstep_timeout_s:g} s; going on',
+                        f'after {self.params.lockstep_timeout_s:g} s; going on'
+                        f'{self._stamp_hints(missing, stamp, previous_ns)}',
                         throttle_duration_sec=5.0)
                     return
                 self._arrival.wait(remaining)
