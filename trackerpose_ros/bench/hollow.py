@@ -89,7 +89,8 @@ HOLLOW_NODES: dict[str, HollowSpec] = {
     'environment_sensors': HollowSpec(
         on_trigger=tuple(Topic(name, 'status') for name in ENV_TOPICS)),
     'environment_compensator': HollowSpec(
-        inputs=(Topic('/tracker/spherical'), *(Topic(name, 'status') for name in ENV_TOPICS)),
+        inputs=(Topic('/tracker/spherical'), Topic('/tracker/status'),
+                *(Topic(name, 'status') for name in ENV_TOPICS)),
         on_input={'/tracker/spherical': (Topic('/tracker/point'),
                                          Topic('/tracker/point_cov'))}),
     'ekf_fusion': HollowSpec(
