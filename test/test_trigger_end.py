@@ -27,88 +27,79 @@ def imu_status(probe) -> tuple[int, str]:
     raise LookupError('no imu_publisher status yet')
 
 
+class TriggerSource:
+    """This test as the trigger clock: /rig/trigger (and with ``with_clock`` the rig time on
+    /clock at each trigger, as the trigger clock publishes both) into imu_publisher."""
+
+    def __init__(self, probe, ros_session, with_clock: bool) -> None:
+        self.probe, self.session, self.k = probe, ros_session, 0
+        self.trigger_pub = ros_session.call(ros_session.node.create_publisher, TimeReference,
+                                            '/rig/trigger', TRIGGER_QOS)
+        self.clock_pub = ros_session.call(ros_session.node.create_publisher, Clock, '/clock',
+                                          10) if with_clock else None
+        publishers = [p for p in (self.trigger_pub, self.clock_pub) if p is not None]
+        probe.wait_until(lambda: all(p.get_subscription_count() > 0 for p in publishers),
+                         timeout_s=30.0, what='imu_publisher subscribed')
+
+    def trigger(self) -> None:
+        """Trigger ``k`` (with the rig time at it)."""
+        stamp = time_msg(T0_NS + self.k * PERIOD_NS)
+        if self.clock_pub is not None:
+            self.session.call(self.clock_pub.publish, Clock(clock=stamp))
+        msg = TimeReference(time_ref=stamp, source='fpga_trigger')
+        msg.header.stamp = stamp
+        self.session.call(self.trigger_pub.publish, msg)
+        self.k += 1
+
+    def stall_and_recover(self) -> None:
+        """Four triggers, a silence longer than the watchdog (counted once), two triggers (the
+        alarm cleared)."""
+        for _ in range(4):
+            self.trigger()
+        self.probe.wait_for('/imu/data', 2, timeout_s=10.0)
+        time.sleep(TRIGGER_TIMEOUT_S + 0.6)
+        self.probe.wait_until(lambda: imu_status(self.probe)[0] == 1, timeout_s=5.0,
+                              what='the stall counted once')
+        self.trigger()
+        self.trigger()
+        self.probe.wait_until(lambda: 'stalled' not in imu_status(self.probe)[1],
+                              timeout_s=5.0, what='the stall alarm cleared by the next trigger')
+
+    def silence_after_the_end(self) -> tuple[int, str]:
+        """``imu_status`` two statuses after a silence longer than the watchdog."""
+        time.sleep(TRIGGER_TIMEOUT_S + 0.6)
+        seen = len(self.probe.messages('/diagnostics'))
+        self.probe.wait_until(lambda: len(self.probe.messages('/diagnostics')) > seen + 1,
+                              timeout_s=5.0, what='two more statuses')
+        return imu_status(self.probe)
+
+
 def test_a_gone_trigger_clock_is_the_end_of_a_run_not_a_stall(rig, probe, ros_session):
     probe.subscribe('/diagnostics')
     probe.subscribe('/imu/data')
     rig(nodes=['imu_publisher'])
-    publisher = ros_session.call(ros_session.node.create_publisher, TimeReference,
-                                 '/rig/trigger', TRIGGER_QOS)
-    probe.wait_until(lambda: publisher.get_subscription_count() > 0, timeout_s=30.0,
-                     what='imu_publisher subscribed to /rig/trigger')
-    k = 0
-
-    def trigger() -> None:
-        nonlocal k
-        stamp = T0_NS + k * PERIOD_NS
-        msg = TimeReference(time_ref=time_msg(stamp), source='fpga_trigger')
-        msg.header.stamp = time_msg(stamp)
-        ros_session.call(publisher.publish, msg)
-        k += 1
-
-    for _ in range(4):
-        trigger()
-    probe.wait_for('/imu/data', 2, timeout_s=10.0)
-    # Stalled: the trigger clock is there but sends nothing for longer than the watchdog.
-    time.sleep(TRIGGER_TIMEOUT_S + 0.6)
-    probe.wait_until(lambda: imu_status(probe)[0] == 1, timeout_s=5.0,
-                     what='the stall counted once')
-    trigger()
-    trigger()
-    probe.wait_until(lambda: 'stalled' not in imu_status(probe)[1], timeout_s=5.0,
-                     what='the stall alarm cleared by the next trigger')
+    source = TriggerSource(probe, ros_session, with_clock=False)
+    source.stall_and_recover()
     # The end: the trigger clock goes away; later nothing more is counted or raised.
-    ros_session.call(ros_session.node.destroy_publisher, publisher)
-    time.sleep(TRIGGER_TIMEOUT_S + 0.6)
-    seen = len(probe.messages('/diagnostics'))
-    probe.wait_until(lambda: len(probe.messages('/diagnostics')) > seen + 1, timeout_s=5.0,
-                     what='two more statuses')
-    timeouts, message = imu_status(probe)
+    ros_session.call(ros_session.node.destroy_publisher, source.trigger_pub)
+    timeouts, message = source.silence_after_the_end()
     assert timeouts == 1 and 'stalled' not in message, message
 
 
 def test_rig_time_past_the_last_trigger_is_the_end_of_a_run(rig, probe, ros_session):
     """The trigger clock's final /clock (one period past its last trigger) tells the end of a
     run even while its publisher is still seen: a publisher's going took over 0.75 s to reach
-    another process now and then, and the end of a normal run was counted as a stall (CI)."""
+    another process now and then, and the end of a normal run was counted as a stall (CI).
+    A stall leaves the rig time at the last trigger (the first silence is counted)."""
     probe.subscribe('/diagnostics')
     probe.subscribe('/imu/data')
     rig(nodes=['imu_publisher'])
-    trigger_pub = ros_session.call(ros_session.node.create_publisher, TimeReference,
-                                   '/rig/trigger', TRIGGER_QOS)
-    clock_pub = ros_session.call(ros_session.node.create_publisher, Clock, '/clock', 10)
-    probe.wait_until(lambda: trigger_pub.get_subscription_count() > 0
-                     and clock_pub.get_subscription_count() > 0, timeout_s=30.0,
-                     what='imu_publisher subscribed to /rig/trigger and /clock')
-    k = 0
-
-    def trigger() -> None:
-        """Trigger ``k`` with the rig time at it, as the trigger clock publishes them."""
-        nonlocal k
-        stamp = time_msg(T0_NS + k * PERIOD_NS)
-        ros_session.call(clock_pub.publish, Clock(clock=stamp))
-        msg = TimeReference(time_ref=stamp, source='fpga_trigger')
-        msg.header.stamp = stamp
-        ros_session.call(trigger_pub.publish, msg)
-        k += 1
-
-    for _ in range(4):
-        trigger()
-    probe.wait_for('/imu/data', 2, timeout_s=10.0)
-    # Stalled: the rig time stays at the last trigger.
-    time.sleep(TRIGGER_TIMEOUT_S + 0.6)
-    probe.wait_until(lambda: imu_status(probe)[0] == 1, timeout_s=5.0,
-                     what='the stall with the rig time at the last trigger counted')
-    trigger()
-    trigger()
-    probe.wait_until(lambda: 'stalled' not in imu_status(probe)[1], timeout_s=5.0,
-                     what='the stall alarm cleared by the next trigger')
+    source = TriggerSource(probe, ros_session, with_clock=True)
+    source.stall_and_recover()
     # The end: the rig time one period past the last trigger, the publisher still there.
-    ros_session.call(clock_pub.publish, Clock(clock=time_msg(T0_NS + k * PERIOD_NS)))
-    time.sleep(TRIGGER_TIMEOUT_S + 0.6)
-    seen = len(probe.messages('/diagnostics'))
-    probe.wait_until(lambda: len(probe.messages('/diagnostics')) > seen + 1, timeout_s=5.0,
-                     what='two more statuses')
-    timeouts, message = imu_status(probe)
+    ros_session.call(source.clock_pub.publish,
+                     Clock(clock=time_msg(T0_NS + source.k * PERIOD_NS)))
+    timeouts, message = source.silence_after_the_end()
     assert timeouts == 1 and 'stalled' not in message, message
 
 

@@ -34,7 +34,11 @@ REALTIME_COMMAND_BUDGET_S = 0.02
 
 
 def set_param(config: dict[str, Any], node: str, name: str, value: Any) -> dict[str, Any]:
-    return cfg.deep_merge(config, {node: {cfg.PARAMS: {name: value}}})
+    """``config`` with parameter ``name`` (possibly dotted) of ``node`` set to ``value``, nested
+    as the config's own sections are."""
+    for part in reversed(name.split('.')):
+        value = {part: value}
+    return cfg.deep_merge(config, {node: {cfg.PARAMS: value}})
 
 
 def has_param(config: Mapping[str, Any], node: str, name: str) -> bool:
@@ -265,8 +269,5 @@ def wire_tracker_model(config: Mapping[str, Any]) -> dict[str, Any]:
     for node, name, head_name in TRACKER_MODEL:
         if node in out and has_param(out, 'tracker_head', head_name) \
                 and not has_param(out, node, name):
-            value: Any = cfg.get_param(out, 'tracker_head', head_name)
-            for part in reversed(name.split('.')):
-                value = {part: value}  # nested, as the config's own sections are
-            out = cfg.deep_merge(out, {node: {cfg.PARAMS: value}})
+            out = set_param(out, node, name, cfg.get_param(out, 'tracker_head', head_name))
     return out

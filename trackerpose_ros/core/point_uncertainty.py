@@ -61,6 +61,7 @@ from trackerpose_ros.core.distance_modes import (
 )
 from trackerpose_ros.core.environment import EnvironmentSensorParams
 from trackerpose_ros.core.params import param, validate
+from trackerpose_ros.core.quaternion import skew
 from trackerpose_ros.core.tracker_head import TrackerHeadParams
 
 _HEAD = {f.name: f.default for f in dataclasses.fields(TrackerHeadParams)}
@@ -188,8 +189,7 @@ def frame_covariance(rotated_point_m: np.ndarray, rotation_sigma_rad: np.ndarray
     (first order): a small rotation error ``δr`` (in ``tracker``) moves it by ``δr × R s``, a
     translation error by ``δt``: ``[Rs]× diag(σ_r²) [Rs]×ᵀ + diag(σ_t²)``, ``rotated_point_m``
     being ``R s``."""
-    x, y, z = np.asarray(rotated_point_m, dtype=float)
-    cross = np.array([[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]])
+    cross = skew(np.asarray(rotated_point_m, dtype=float))
     return cross @ np.diag(np.square(rotation_sigma_rad)) @ cross.T \
         + np.diag(np.square(translation_sigma_m))
 
@@ -216,10 +216,15 @@ class DistanceZero:
                 and self.params.distance_mode == 'ifm_set_by_adm':
             self.set_by = 'adm'
 
+    @property
+    def exact(self) -> bool:
+        """The zero is known exactly (σ 0 at every distance): an ``adm`` tracker (every reading
+        absolute, its noise the ranging σ) or the emulated tracker as it starts."""
+        return self.params.distance_mode == 'adm' or self.set_by == 'start'
+
     def sigma_m(self, distance_m: float) -> float:
-        """Standard uncertainty [m] of the zero the distance at ``distance_m`` is read from
-        (0 for an ``adm`` tracker: every reading is absolute, its noise is the ranging σ)."""
-        if self.params.distance_mode == 'adm' or self.set_by == 'start':
+        """Standard uncertainty [m] of the zero the distance at ``distance_m`` is read from."""
+        if self.exact:
             return 0.0
         if self.set_by == 'home':
             return self.params.ifm_sigma_m

@@ -128,10 +128,7 @@ def _consistency_table(run: RunData) -> list[str]:
     lines = ['| estimate | topic | matched | mean NEES | within χ²₃ 95 % | max NEES '
              '| worst 1 s: mean NEES (from [s]) |', '|---|---|---:|---:|---:|---:|---|']
     for key in COVARIANCE_ESTIMATES:
-        if not run.has(key):
-            lines.append(f'| {key} | {QUANTITY[key].topic} | 0 | - | - | - | - |')
-            continue
-        c = consistency(run.series[key], run.series['truth'])
+        c = consistency(run.series[key], run.series['truth']) if run.has(key) else None
         if c is None:
             lines.append(f'| {key} | {QUANTITY[key].topic} | 0 | - | - | - | - |')
             continue

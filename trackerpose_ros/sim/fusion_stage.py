@@ -306,10 +306,12 @@ class FusionFrontEnd:
     def _with_zero(self, estimate: SmrEstimate) -> SmrEstimate:
         """``estimate`` with the distance zero's variance along the line of sight added to its
         position covariance (module docstring)."""
+        if self.zero.exact:
+            return estimate  # the usual case, at every estimate: no work
         distance_m = float(np.linalg.norm(estimate.position_m))
-        sigma_m = self.zero.sigma_m(distance_m)
-        if sigma_m == 0.0 or not math.isfinite(distance_m) or distance_m == 0.0:
+        if not math.isfinite(distance_m) or distance_m == 0.0:
             return estimate
+        sigma_m = self.zero.sigma_m(distance_m)
         u = estimate.position_m / distance_m
         pose = estimate.pose_covariance.copy()
         pose[:3, :3] += sigma_m * sigma_m * np.outer(u, u)
