@@ -6,9 +6,14 @@ DEMO_SECONDS ?= 5
 
 .PHONY: setup demo test lint bench experiments colcon clean
 
+# The modules setup.py compiles with mypyc (trackerpose_ros/compilation.py): editing one
+# rebuilds (until then the package runs their sources, with a warning).
+COMPILED_SOURCES := $(wildcard trackerpose_ros/core/*.py) trackerpose_ros/sim/rig.py \
+    trackerpose_ros/calibration/nest_scenario.py
+
 setup: $(VENV)/.installed
 
-$(VENV)/.installed: setup.py
+$(VENV)/.installed: setup.py pyproject.toml $(COMPILED_SOURCES)
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
 	$(BIN)/python -m pip install --quiet -e '.[test]'

@@ -1,10 +1,39 @@
 """ament_python package definition of trackerpose_ros (also pip-installable)."""
 
+import os
+import runpy
+import sys
 from glob import glob
 
 from setuptools import find_packages, setup
 
 PACKAGE = 'trackerpose_ros'
+COMPILATION = runpy.run_path(os.path.join(os.path.dirname(os.path.abspath(__file__)), PACKAGE,
+                                          'compilation.py'))
+
+
+# setup.py commands that build extensions (pip's PEP 517 hooks and colcon use these).
+BUILD_COMMANDS = {'build', 'build_ext', 'bdist_wheel', 'editable_wheel', 'develop', 'install'}
+
+
+def compiled_extensions():
+    """The per-trigger modules (``trackerpose_ros.compilation``) as mypyc extensions, if mypyc
+    is at hand and TRACKERPOSE_PURE_PYTHON is not set; none otherwise (the sources run)."""
+    if os.environ.get(COMPILATION['PURE_PYTHON_ENV'], '') not in ('', '0'):
+        return []
+    if not BUILD_COMMANDS.intersection(sys.argv[1:]):
+        return []  # metadata only (egg_info, sdist, ...): no need to type-check and translate
+    try:
+        from mypyc.build import mypycify
+    except ImportError:
+        return []
+    COMPILATION['write_manifest']()
+    here = os.path.dirname(os.path.abspath(__file__))
+    sources = [os.path.relpath(COMPILATION['source_path'](m), here)
+               for m in COMPILATION['COMPILED_MODULES']]
+    return mypycify(sources + ['--ignore-missing-imports', '--follow-imports=silent'],
+                    opt_level='3', group_name=PACKAGE)
+
 
 # The executables of CONTRACT.md, one module each under trackerpose_ros/nodes/.
 NODES = [
@@ -17,6 +46,8 @@ setup(
     name=PACKAGE,
     version='0.1.0',
     packages=find_packages(exclude=['test']),
+    package_data={PACKAGE: ['compiled_sources.json']},
+    ext_modules=compiled_extensions(),
     data_files=[
         ('share/ament_index/resource_index/packages', [f'resource/{PACKAGE}']),
         (f'share/{PACKAGE}', ['package.xml']),
@@ -39,6 +70,7 @@ setup(
         'mcap-ros2-support>=0.5,<0.7',
         'matplotlib>=3.7,<4',
         'pyyaml>=6,<7',
+        'mypy_extensions>=1.0,<2',  # mypyc_attr marks of the compiled modules (no-ops in Python)
     ],
     extras_require={
         'test': [
@@ -48,6 +80,7 @@ setup(
             'ruff>=0.5,<1',
             'colcon-common-extensions>=0.3,<0.4',
             'ros-jazzy-test-msgs>=2.0,<3',
+            'mypy==2.4.1',  # colcon build compiles as pip does (pyproject.toml)
         ],
     },
     zip_safe=True,

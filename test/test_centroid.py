@@ -98,6 +98,24 @@ def test_process_equals_the_pure_function():
     assert FpgaCentroid(params).process(block) == centroid(block, params)
 
 
+def test_rows_give_the_block_centroid_to_the_last_bit():
+    """The runner's path (Python int rows) and the node's (uint16 array) over many blocks."""
+    rng = np.random.default_rng(11)
+    params = CentroidParams(channel_offsets=(3.5, 4.0, 5.0, 6.25),
+                            channel_gains=(1.01, 0.99, 1.0, 1.003))
+    for _ in range(300):
+        block = rng.integers(0, 4096, size=(4, 16)).astype(np.uint16)
+        rows = block.tolist()
+        assert FpgaCentroid(params).process_rows(rows) == centroid(block, params)
+
+
+def test_process_rows_rejects_rows_that_are_not_a_block():
+    with pytest.raises(ValueError, match='4 equal, non-empty rows'):
+        FpgaCentroid(CentroidParams()).process_rows([[1, 2]] * 3)
+    with pytest.raises(ValueError, match='4 equal, non-empty rows'):
+        FpgaCentroid(CentroidParams()).process_rows([[1, 2], [1, 2], [1], [1, 2]])
+
+
 @pytest.mark.parametrize(('block', 'match'), [
     (np.zeros((3, 16), dtype=np.uint16), r'shape \(4, n\).*got shape \(3, 16\)'),
     (np.zeros(64, dtype=np.uint16), r'shape \(4, n\).*got shape \(64,\)'),

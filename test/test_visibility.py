@@ -6,7 +6,7 @@ import math
 import numpy as np
 import pytest
 
-from trackerpose_ros.calibration.measure import NestScenario
+from trackerpose_ros.calibration.nest_scenario import NestScenario
 from trackerpose_ros.core.devices import TrackerDevice
 from trackerpose_ros.core.params import from_mapping
 from trackerpose_ros.core.scenario import Scenario, ScenarioParams

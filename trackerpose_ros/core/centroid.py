@@ -15,9 +15,11 @@ and ``x' = y' = NaN`` when ``z`` is below ``lock_threshold`` (or ``S ≤ 0``). T
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
+from mypy_extensions import mypyc_attr
 
 from trackerpose_ros.core.params import param, validate
 
@@ -26,6 +28,7 @@ CHANNELS = ('X1', 'X2', 'Y1', 'Y2')
 _FULL_SCALE_SUM = 4.0 * ADC_MAX_CODE
 
 
+@mypyc_attr(native_class=False)  # a Python class: validate() names bad values
 @dataclass(frozen=True)
 class CentroidParams:
     """Centroid and calibration of the ``fpga_centroid`` node (CONTRACT.md names)."""
@@ -78,6 +81,19 @@ def centroid(block_codes: np.ndarray, params: CentroidParams) -> tuple[float, fl
     block = np.asarray(block_codes)
     # Integer sums are exact; over n they equal ``mean(axis=1)`` (float64 accumulation).
     means = (np.add.reduce(block, axis=1, dtype=np.float64) / block.shape[1]).tolist()
+    return centroid_of_means(means, params)
+
+
+def centroid_of_rows(rows: Sequence[Sequence[int]], params: CentroidParams
+                     ) -> tuple[float, float, float]:
+    """:func:`centroid` of a block given as four rows of int codes (``PsdAdc.block_rows``):
+    ``sum / n`` of exact integer sums is the float numpy's float64 sum over ``n`` gives."""
+    return centroid_of_means([sum(row) / len(row) for row in rows], params)
+
+
+def centroid_of_means(means: Sequence[float], params: CentroidParams
+                      ) -> tuple[float, float, float]:
+    """:func:`centroid` from the four channel means [codes] of a block."""
     x1, x2, y1, y2 = ((m - o) * g for m, o, g in
                       zip(means, params.channel_offsets, params.channel_gains, strict=True))
     s = x1 + x2 + y1 + y2
@@ -127,3 +143,11 @@ class FpgaCentroid:
     def process(self, block_codes: np.ndarray) -> tuple[float, float, float]:
         """``(x_m, y_m, z)`` of one block (see :func:`centroid`)."""
         return centroid(check_block(block_codes), self.params)
+
+    def process_rows(self, rows: Sequence[Sequence[int]]) -> tuple[float, float, float]:
+        """:meth:`process` of a block from ``PsdAdc.block_rows`` (in range by construction, so
+        only its shape is checked): the offline runner's path."""
+        if len(rows) != len(CHANNELS) or not rows[0] or \
+                any(len(row) != len(rows[0]) for row in rows):
+            raise ValueError(f'ADC block must be {len(CHANNELS)} equal, non-empty rows')
+        return centroid_of_rows(rows, self.params)

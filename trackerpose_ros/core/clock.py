@@ -9,11 +9,14 @@ from __future__ import annotations
 from dataclasses import dataclass
 from fractions import Fraction
 
+from mypy_extensions import mypyc_attr
+
 from trackerpose_ros.core.params import param, validate
 
 NS_PER_S = 1_000_000_000
 
 
+@mypyc_attr(native_class=False)  # a Python class: validate() names bad values
 @dataclass(frozen=True)
 class RigTiming:
     """Parameters shared by every node of the rig (the ``/**`` section of ``config/rig.yaml``)."""
@@ -84,6 +87,7 @@ class TriggerClock:
         return int(ratio)
 
 
+@mypyc_attr(native_class=False)  # a Python class: validate() names bad values
 @dataclass(frozen=True)
 class TriggerClockParams:
     """How the trigger clock paces the rig (node ``trigger_clock``)."""

@@ -141,7 +141,7 @@ class TrackerDevice:
         self._orientation: tuple[float, np.ndarray | None] | None = None
         # The phase and group indices of the last air state (Ciddor costs ~40 µs; the air
         # changes slowly or not at all, and an equal state gives the equal indices).
-        self._indices_of: tuple[tuple[float, ...], float, float] | None = None
+        self._indices_of: tuple[tuple[object, ...], float, float] | None = None
 
     def _smr_axis(self, tau_s: float, target_m: np.ndarray) -> np.ndarray:
         """Direction the SMR opening faces in ``tracker``, its orientation sampled every
@@ -166,7 +166,7 @@ class TrackerDevice:
             group = float(ciddor_group_index(wavelength_m, *key)) \
                 if self.meter.params.mode == 'adm' else math.nan
             self._indices_of = (key, float(ciddor_index(wavelength_m, *key)), group)
-        return self._indices_of[1], self._indices_of[2]
+        return self._indices_of[1], self._indices_of[2]  # type: ignore[index]  # set above
 
     def _take(self, tau_s: float) -> bool:
         """Whether the trigger at ``tau_s`` keeps the minimum interval (then it is taken)."""
@@ -248,12 +248,18 @@ class PsdDevice:
 
     def block(self, tau_s: float, true_angles_rad: np.ndarray) -> tuple[np.ndarray, bool]:
         """ADC codes (4, n) and whether the beam was blocked at scenario time ``tau_s``."""
+        rows, blocked = self.block_rows(tau_s, true_angles_rad)
+        return np.array(rows, dtype=np.uint16), blocked
+
+    def block_rows(self, tau_s: float, true_angles_rad: np.ndarray
+                   ) -> tuple[list[list[int]], bool]:
+        """:meth:`block` with the codes as four rows of ints (``PsdAdc.block_rows``)."""
         offset = lateral_offset_m(self.scenario.instrument_target_m(tau_s), true_angles_rad[0],
                                   true_angles_rad[1])
         blocked = self.scenario.beam_blocked(tau_s)
         light = float(self.scenario.air(tau_s).illuminance_lx)
         offset = offset + self.scenario.errors.ambient_offset_m(light, self.params)
-        return self.psd.block(offset, light, beam_present=not blocked), blocked
+        return self.psd.block_rows(offset, light, beam_present=not blocked), blocked
 
 
 class ImuDevice:

@@ -5,6 +5,7 @@ latency (``core.mirror_control``)."""
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 
 import numpy as np
 from scipy.linalg import solve_discrete_are
@@ -53,10 +54,10 @@ class DirectionPredictor:
         and accelerations (az, el) (by default at rest)."""
         self._axes = None
         self.stamp_s = math.nan
-        self._start_motion = tuple(zip((float(w) for w in rates_radps),
-                                       (float(a) for a in accelerations_radps2), strict=True))
+        (w_az, w_el), (a_az, a_el) = rates_radps, accelerations_radps2
+        self._start_motion = ((float(w_az), float(a_az)), (float(w_el), float(a_el)))
 
-    def update(self, stamp_s: float, direction_rad: np.ndarray) -> None:
+    def update(self, stamp_s: float, direction_rad: Sequence[float]) -> None:
         """Fuse the measured direction (az, el) [rad] at ``stamp_s``."""
         measured = [float(direction_rad[0]), float(direction_rad[1])]
         if self._axes is None:
@@ -77,7 +78,7 @@ class DirectionPredictor:
         """``(θ, ω, α)`` of each axis propagated to ``stamp_s``."""
         t = stamp_s - self.stamp_s
         return [(theta + omega * t + 0.5 * alpha * t ** 2, omega + alpha * t, alpha)
-                for theta, omega, alpha in self._axes]
+                for theta, omega, alpha in self._axes]  # type: ignore[union-attr]  # started
 
     def extrapolate(self, stamp_s: float) -> np.ndarray:
         """The state (3, 2) propagated to ``stamp_s``."""

@@ -36,9 +36,10 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from enum import IntEnum
-from typing import NamedTuple
+from typing import NamedTuple, Protocol
 
 import numpy as np
+from mypy_extensions import mypyc_attr
 
 from trackerpose_ros.core.params import param, validate
 
@@ -54,6 +55,7 @@ class DistancePhase(IntEnum):
     HOMING = 3      # the homing procedure runs
 
 
+@mypyc_attr(native_class=False)  # a Python class: validate() names bad values
 @dataclass(frozen=True)
 class DistanceModeParams:
     """How the tracker measures distance (YAML prefix ``distance.`` of ``tracker_head``)."""
@@ -85,8 +87,21 @@ class MeterState(NamedTuple):
     until_s: float
 
 
-def adm_sigma_m(params: DistanceModeParams, distance_m: float) -> float:
-    """ADM noise σ [m] at ``distance_m``: half the accuracy ``a + b·L``."""
+class AdmAccuracy(Protocol):
+    """What carries an ADM's accuracy ``a + b·L``: :class:`DistanceModeParams`, or the
+    uncertainty models that name the fields as it does (``core.point_uncertainty``)."""
+
+    @property
+    def adm_accuracy_constant_m(self) -> float:
+        """``a`` [m]."""
+
+    @property
+    def adm_accuracy_per_m(self) -> float:
+        """``b`` [m/m]."""
+
+
+def adm_sigma_m(params: AdmAccuracy, distance_m: float | np.ndarray) -> float | np.ndarray:
+    """ADM noise σ [m] at ``distance_m`` (float or array): half the accuracy ``a + b·L``."""
     return 0.5 * (params.adm_accuracy_constant_m + params.adm_accuracy_per_m * distance_m)
 
 
@@ -135,8 +150,8 @@ class DistanceMeter:
         return self.state.phase
 
     def _adm_reading_m(self, optical_distance_m: float) -> float:
-        return optical_distance_m + self._rng.normal(
-            0.0, adm_sigma_m(self.params, optical_distance_m))
+        return optical_distance_m + float(self._rng.normal(
+            0.0, adm_sigma_m(self.params, optical_distance_m)))
 
     def update(self, tau_s: float, beam_on_target: bool, ifm_reading_m: float,
                optical_distance_m: float, group_distance_m: float) -> float:

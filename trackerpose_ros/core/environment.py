@@ -14,6 +14,8 @@ from dataclasses import dataclass
 from typing import NamedTuple
 
 import numpy as np
+from mypy_extensions import mypyc_attr
+from numpy.typing import ArrayLike
 
 from trackerpose_ros.core.params import param, validate
 
@@ -28,6 +30,7 @@ class AirState(NamedTuple):
     illuminance_lx: np.ndarray | float
 
 
+@mypyc_attr(native_class=False)  # a Python class: validate() names bad values
 @dataclass(frozen=True)
 class EnvironmentParams:
     """The true environment (YAML prefix ``environment.``, shared by every node)."""
@@ -87,7 +90,7 @@ class EnvironmentParams:
         validate(self)
 
 
-def profile(tau_s: np.ndarray, base: float, drift_per_s: float, sine_amplitude: float,
+def profile(tau_s: ArrayLike, base: float, drift_per_s: float, sine_amplitude: float,
             sine_period_s: float, step: float, step_time_s: float) -> np.ndarray:
     """``base + drift·τ + amplitude·sin(2πτ/period) + step·[τ ≥ step_time]``."""
     tau = np.asarray(tau_s, dtype=float)
@@ -120,6 +123,7 @@ def air_state(params: EnvironmentParams, tau_s: np.ndarray | float) -> AirState:
                     illuminance_lx=_out(np.maximum(illuminance, 0.0)))
 
 
+@mypyc_attr(native_class=False)  # a Python class: validate() names bad values
 @dataclass(frozen=True)
 class EnvironmentSensorParams:
     """Weather station at the tracker and lux meter at the PSD (environment_sensors node)."""

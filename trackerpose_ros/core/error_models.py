@@ -31,6 +31,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from mypy_extensions import mypyc_attr
 
 from trackerpose_ros.core.params import check_shape, param, validate
 from trackerpose_ros.core.psd import PsdParams, ambient_current_a, signal_current_a
@@ -38,6 +39,7 @@ from trackerpose_ros.core.quaternion import matrix_from_rotvec
 from trackerpose_ros.core.reflectors import REFLECTOR_NAMES, optical_offset_m, reflector
 
 
+@mypyc_attr(native_class=False)  # a Python class: validate() names bad values
 @dataclass(frozen=True)
 class ErrorParams:
     """Systematic errors injected into the emulated tracker (YAML prefix ``errors.``, shared)."""

@@ -38,6 +38,8 @@ from dataclasses import dataclass
 from typing import NamedTuple
 
 import numpy as np
+from mypy_extensions import mypyc_attr
+from numpy.typing import ArrayLike
 
 from trackerpose_ros.core.params import check_control_step, param, validate
 
@@ -47,7 +49,7 @@ CENTRES = np.array([-1.0, -0.5, 0.0, 0.5, 1.0])
 _WIDTH = 0.5
 
 
-def membership(x: np.ndarray) -> np.ndarray:
+def membership(x: ArrayLike) -> np.ndarray:
     """Memberships of NB…PB of inputs ``x`` (any shape, clipped to [−1, 1]): ``x.shape + (5,)``."""
     xc = np.clip(np.asarray(x, dtype=float), -1.0, 1.0)[..., None]
     return np.clip(1.0 - np.abs(xc - CENTRES) / _WIDTH, 0.0, 1.0)
@@ -64,13 +66,14 @@ def rule_table(overshoot_suppression: bool = True) -> np.ndarray:
     return table
 
 
-def fuzzy_surface(error_norm: np.ndarray, rate_norm: np.ndarray, table: np.ndarray) -> np.ndarray:
+def fuzzy_surface(error_norm: ArrayLike, rate_norm: ArrayLike, table: np.ndarray) -> np.ndarray:
     """Normalised output in [−1, 1] for normalised error and rate (broadcast together)."""
     mu_e = membership(error_norm)
     mu_r = membership(rate_norm)
     return np.einsum('...i,ij,...j->...', mu_e, table, mu_r)
 
 
+@mypyc_attr(native_class=False)  # a Python class: validate() names bad values
 @dataclass(frozen=True)
 class FuzzyParams:
     """Scaling of the fuzzy PD; defaults tuned as in the module docstring."""

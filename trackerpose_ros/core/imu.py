@@ -15,12 +15,14 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from mypy_extensions import mypyc_attr
 
 from trackerpose_ros.core.params import check_shape, param, validate
 
 STANDARD_GRAVITY_MPS2 = 9.80665  # 3rd CGPM (1901): converts the datasheet's g to m/s².
 
 
+@mypyc_attr(native_class=False)  # a Python class: validate() names bad values
 @dataclass(frozen=True)
 class ImuParams:
     """The IMU's rate and noise figures (node parameters of ``imu_publisher``)."""

@@ -26,6 +26,8 @@ from functools import lru_cache
 from typing import NamedTuple
 
 import numpy as np
+from mypy_extensions import mypyc_attr
+from numpy.typing import ArrayLike
 
 from trackerpose_ros.core.params import check_shape, param, validate
 from trackerpose_ros.core.quaternion import matrix_from_rpy
@@ -37,6 +39,7 @@ _CROSS_J = np.array([2, 0, 1])
 _IDENTITY = np.eye(4)
 
 
+@mypyc_attr(native_class=False)  # a Python class: validate() names bad values
 @dataclass(frozen=True)
 class RobotParams:
     """The robot and where it stands (YAML section ``robot``)."""
@@ -103,6 +106,7 @@ class RobotParams:
                                  f'joint_upper_rad[{i}] = {high!r}')
 
 
+@mypyc_attr(native_class=False)  # a Python class: validate() names bad values
 @dataclass(frozen=True, eq=False)
 class DhTable:
     """A standard-DH table of six revolute joints (arrays of shape ``(6,)``, read-only).
@@ -147,13 +151,13 @@ class KinematicModel(NamedTuple):
     """Pose of ``imu_link`` in ``tool0`` (4×4)."""
 
 
-def _frozen(array: np.ndarray) -> np.ndarray:
+def _frozen(array: ArrayLike) -> np.ndarray:
     array = np.array(array, dtype=float)
     array.setflags(write=False)
     return array
 
 
-def pose_from_xyz_rpy(xyz_m: np.ndarray, rpy_rad: np.ndarray) -> np.ndarray:
+def pose_from_xyz_rpy(xyz_m: ArrayLike, rpy_rad: ArrayLike) -> np.ndarray:
     """Homogeneous 4×4 transform from a translation and URDF roll–pitch–yaw angles."""
     pose = np.eye(4)
     pose[:3, :3] = matrix_from_rpy(check_shape('rpy_rad', rpy_rad, (3,)))

@@ -43,6 +43,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from mypy_extensions import mypyc_attr
 from scipy.linalg import solve_discrete_are
 
 from trackerpose_ros.core.head_model import axis_model
@@ -85,6 +86,7 @@ def dlqr(A: np.ndarray, B: np.ndarray, Q: np.ndarray, R: np.ndarray,
     return k, s, np.linalg.eigvals(a - b @ k)
 
 
+@mypyc_attr(native_class=False)  # a Python class: validate() names bad values
 @dataclass(frozen=True)
 class LqrParams:
     """Weights of the LQR cost (SI units, error in rad) and the observer's noise model."""
@@ -125,6 +127,7 @@ def lqr_preset(name: str) -> LqrParams:
     return LQR_PRESETS[name]
 
 
+@mypyc_attr(native_class=False)  # a Python class: validate() names bad values
 @dataclass(frozen=True)
 class LqrDesign:
     """Gains of one axis at the trigger period ``dt_s``; ``n`` = 3 + design delay states."""
@@ -157,6 +160,7 @@ def design_lqr(params: LqrParams, motor_params: MotorParams, dt_s: float) -> Lqr
                      observer_gain=gain_l, observer_eigenvalues=np.linalg.eigvals(observer))
 
 
+@mypyc_attr(native_class=False)  # a Python class: validate() names bad values
 @dataclass(frozen=True)
 class LqrState:
     """Controller memory: estimate of ``[i, ω, θ, (d)]``, integral σ [rad·s], last command [V]."""

@@ -77,6 +77,7 @@ from enum import Enum
 from typing import Any
 
 import numpy as np
+from mypy_extensions import mypyc_attr
 
 from trackerpose_ros.core.command_latency import SentCommands, predict_angles
 from trackerpose_ros.core.direction_predictor import DirectionPredictor
@@ -114,6 +115,7 @@ class LockState(Enum):
     SEARCHING = 3
 
 
+@mypyc_attr(native_class=False)  # a Python class: validate() names bad values
 @dataclass(frozen=True)
 class MirrorControlParams:
     """``mirror_controller``'s own parameters (YAML prefix none)."""
@@ -190,6 +192,7 @@ class MirrorControlParams:
         validate(self)
 
 
+@mypyc_attr(native_class=False)  # a Python class: validate() names bad values
 @dataclass(frozen=True)
 class ControllerParams:
     """Everything :class:`MirrorControl` is built from."""
@@ -239,7 +242,7 @@ def pointing_error_rad(spot_xy_m: np.ndarray, encoder_angles_rad: np.ndarray,
     """Target direction minus the encoder angles (az, el) [rad] for a PSD spot."""
     spot = check_shape('spot_xy_m', spot_xy_m, (2,)).tolist()
     angles = check_shape('encoder_angles_rad', encoder_angles_rad, (2,)).tolist()
-    return np.array(pointing_error_scalar(*spot, *angles, distance_m, receiver_gain))
+    return np.array(pointing_error_scalar(*spot, *angles, distance_m, receiver_gain))  # type: ignore[arg-type,call-arg]
 
 
 def pointing_error_scalar(spot_x_m: float, spot_y_m: float, azimuth_rad: float,
@@ -379,7 +382,7 @@ class MirrorControl:
         if not self.params.control.feedforward:
             return 0.0, 0.0
         rates, accelerations = motion
-        return tuple(feedforward_v(rates[i], accelerations[i], self.motors[i]) for i in range(2))
+        return tuple(feedforward_v(rates[i], accelerations[i], self.motors[i]) for i in range(2))  # type: ignore[return-value]
 
     def _target_motion(self, stamp_s: float) -> tuple:
         """The predictor's target rate and acceleration ``((ω_az, ω_el), (α_az, α_el))``; zero
@@ -401,7 +404,7 @@ class MirrorControl:
         to the encoder angles), None without an estimate younger than ``odom_timeout_s``."""
         if not self._fresh_odometry(stamp_s):
             return None
-        at_s, position, velocity = self.odometry
+        at_s, position, velocity = self.odometry  # type: ignore[misc]
         _, az, el = cartesian_to_spherical(position + velocity * (stamp_s - at_s))
         return encoder_angles_rad + wrap_angle_rad(np.array([az, el]) - encoder_angles_rad)
 
@@ -414,7 +417,7 @@ class MirrorControl:
         """
         if not self._fresh_odometry(stamp_s):
             return None
-        at_s, position, velocity = self.odometry
+        at_s, position, velocity = self.odometry  # type: ignore[misc]
         h = self.dt_s
         directions = [cartesian_to_spherical(position + velocity * (stamp_s + t - at_s))[1:]
                       for t in (-h, 0.0, h)]
@@ -460,8 +463,8 @@ class MirrorControl:
         offset, rate, acceleration, passes = spiral_scan(
             stamp_s - self.search_started_s, p.search_radius_rad, p.search_pitch_rad,
             p.search_speed_radps)
-        self.searches += passes - self._search_passes
-        self._search_passes = passes
+        self.searches += passes - self._search_passes  # type: ignore[assignment]
+        self._search_passes = passes  # type: ignore[assignment]
         az, el = self.search_centre_rad.tolist()
         # Transverse (h, v) to (az, el): h = Δaz · cos el, v = Δel (core.spherical's basis).
         scale = 1.0 / math.cos(el)
@@ -482,7 +485,7 @@ class MirrorControl:
         if not all(math.isfinite(x) for x in speeds + currents):
             raise ValueError(f'head speeds and currents must be finite, got {speeds + currents!r}')
         states = [(currents[axis], speeds[axis], angles[axis]) for axis in range(2)]
-        return predict_angles(states, self.sent.in_pipeline(stamp_s), self.motors, self.dt_s)
+        return predict_angles(states, self.sent.in_pipeline(stamp_s), self.motors, self.dt_s)  # type: ignore[union-attr]
 
     def update(self, stamp_s: float, spot_xy_m: np.ndarray, encoder_angles_rad: np.ndarray,
                speeds_radps: np.ndarray | None = None,
@@ -510,7 +513,7 @@ class MirrorControl:
             error = pointing_error_scalar(spot_x, spot_y, az, el, self.distance_m,
                                           self.params.model.receiver_gain)
             if self.lock_state != LockState.LOCKED:
-                self.reacquisition_time_s = stamp_s - self.lost_at_s
+                self.reacquisition_time_s = stamp_s - self.lost_at_s  # type: ignore[operator]
                 if self.lock_state == LockState.SEARCHING:
                     self.search_time_s = stamp_s - self.search_started_s
                 if self.lock_state != LockState.HOLDING:
@@ -532,11 +535,11 @@ class MirrorControl:
                 self.outages += 1
             p = self.params.control
             searching = self.lock_state == LockState.SEARCHING and p.search
-            if stamp_s - self.lost_at_s >= p.hold_time_s and not searching:
+            if stamp_s - self.lost_at_s >= p.hold_time_s and not searching:  # type: ignore[operator]
                 self.lock_state = LockState.REACQUIRING
             reference = angles if self.sent is None else np.array(ahead)
             if self.lock_state == LockState.REACQUIRING and p.search \
-                    and stamp_s - self.lost_at_s >= p.hold_time_s + p.search_after_s:
+                    and stamp_s - self.lost_at_s >= p.hold_time_s + p.search_after_s:  # type: ignore[operator]
                 self._start_search(stamp_s, self._predicted_direction(stamp_s + ahead_s,
                                                                       reference))
             if self.lock_state == LockState.SEARCHING:
@@ -560,7 +563,7 @@ class MirrorControl:
         self.error_rad = np.array(error)
         self.stamp_s = float(stamp_s)
         if self.sent is not None:
-            self.sent.add(stamp_s, self.voltages_v)
+            self.sent.add(stamp_s, self.voltages_v)  # type: ignore[arg-type]
         return self.voltages_v.copy()
 
     def command(self, stamp_s: float, spot_xy_m: np.ndarray, head: Any) -> np.ndarray:

@@ -17,10 +17,12 @@ from dataclasses import dataclass
 from functools import lru_cache
 
 import numpy as np
+from mypy_extensions import mypyc_attr
 
 from trackerpose_ros.core.params import check_shape, param, validate
 
 
+@mypyc_attr(native_class=False)  # a Python class: validate() names bad values
 @dataclass(frozen=True)
 class MotorParams:
     """One axis: Maxon DC-max 26 S motor (the paper's choice) driving the head directly."""
@@ -99,8 +101,9 @@ def step_scalar(current_a: float, speed_radps: float, angle_rad: float, u_v: flo
                 ) -> tuple[float, float, float]:
     """:func:`step` on Python floats with the rows of :func:`discrete_rows` (``u_v`` already
     saturated): the head's per-trigger path, where numpy's call overhead would dominate."""
-    return tuple(r[0] * current_a + r[1] * speed_radps + r[2] * angle_rad + r[3] * u_v
-                 + r[4] * load_torque_nm for r in rows)
+    current, speed, angle = (r[0] * current_a + r[1] * speed_radps + r[2] * angle_rad
+                             + r[3] * u_v + r[4] * load_torque_nm for r in rows)
+    return current, speed, angle
 
 
 def step(x: np.ndarray, u_v: float, dt_s: float, params: MotorParams,

@@ -29,6 +29,7 @@ from functools import lru_cache
 from typing import NamedTuple
 
 import numpy as np
+from mypy_extensions import mypyc_attr
 
 from trackerpose_ros.core.params import check_shape, param, validate
 
@@ -37,6 +38,7 @@ KINDS = ('sphere', 'cylinder')
 _TINY_M = 1e-12
 
 
+@mypyc_attr(native_class=False)  # a Python class: validate() names bad values
 @dataclass(frozen=True)
 class ObstacleParams:
     """Moving obstacles (the ``obstacles.`` group of the scenario; empty = none).

@@ -4,9 +4,12 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from mypy_extensions import mypyc_attr
+
 from trackerpose_ros.core.params import param, validate
 
 
+@mypyc_attr(native_class=False)  # a Python class: validate() names bad values
 @dataclass(frozen=True)
 class OcclusionParams:
     """Scenario-time windows ``[start_0, end_0, start_1, end_1, ...]`` of a blocked beam."""

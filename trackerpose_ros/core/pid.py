@@ -44,9 +44,12 @@ import math
 from dataclasses import dataclass
 from typing import NamedTuple
 
+from mypy_extensions import mypyc_attr
+
 from trackerpose_ros.core.params import check_control_step, param, validate
 
 
+@mypyc_attr(native_class=False)  # a Python class: validate() names bad values
 @dataclass(frozen=True)
 class PidParams:
     """Gains in angle units (error in rad, output in V); defaults tuned as in the module text."""

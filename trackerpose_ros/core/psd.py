@@ -36,6 +36,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
+from mypy_extensions import mypyc_attr
 
 from trackerpose_ros.core.params import check_shape, param, validate
 from trackerpose_ros.core.randomness import NormalStream
@@ -49,6 +50,7 @@ ELEMENTARY_CHARGE_C = 1.602176634e-19  # SI 2019, exact
 NONLINEARITY_ZONE_FRACTION = 0.4
 
 
+@mypyc_attr(native_class=False)  # a Python class: validate() names bad values
 @dataclass(frozen=True)
 class PsdParams:
     """PSD, receiver optics, front end and ADC (the ``psd.`` parameters of ``psd_adc_emulator``)."""
@@ -281,20 +283,27 @@ def adc_codes(voltages_v: np.ndarray, params: PsdParams, rng: np.random.Generato
     volts = check_shape('voltages_v', voltages_v, (4,))
     inv_lsb = 1.0 / adc_lsb_v(params)
     sigma = np.sqrt(np.square(noise_v_rms) + adc_noise_v_rms(params) ** 2) * inv_lsb
-    return quantise_samples(volts * inv_lsb, np.broadcast_to(sigma, (4,)),
-                            rng.standard_normal((4, n)))
+    rows = quantise_rows((volts * inv_lsb).tolist(), np.broadcast_to(sigma, (4,)).tolist(),
+                         rng.standard_normal(4 * n).tolist(), n)
+    return np.array(rows, dtype=np.uint16).reshape(4, n)
 
 
-def quantise_samples(mean_codes: np.ndarray, sigma_codes: np.ndarray,
-                     standard_normal: np.ndarray) -> np.ndarray:
-    """Codes ``rint(mean + σ · z)`` clipped to 0…4095, uint16 (4, n), from standard normals ``z``
-    (4, n) and the per-channel mean and σ in codes (4,)."""
-    samples = standard_normal * np.asarray(sigma_codes)[:, None]
-    samples += np.asarray(mean_codes)[:, None]
-    np.rint(samples, out=samples)
-    np.maximum(samples, 0.0, out=samples)
-    np.minimum(samples, float(ADC_MAX_CODE), out=samples)
-    return samples.astype(np.uint16)
+def quantise_rows(mean_codes: Sequence[float], sigma_codes: Sequence[float],
+                  standard_normal: Sequence[float], n: int) -> list[list[int]]:
+    """Codes ``rint(mean + σ · z)`` clipped to 0…4095: four rows (X1, X2, Y1, Y2) of ``n`` ints,
+    from ``4 n`` standard normals ``z`` in row order and the per-channel mean and σ in codes.
+
+    On Python floats (the per-trigger path; numpy's per-call cost dominated at 64 samples):
+    ``z · σ + mean`` is the same IEEE operation numpy does, ``round`` rounds half to even as
+    ``numpy.rint`` does, and clipping before rounding gives the same code as after.
+    """
+    top = float(ADC_MAX_CODE)
+    rows = []
+    for channel in range(4):
+        mean, sigma, first = mean_codes[channel], sigma_codes[channel], channel * n
+        rows.append([round(min(max(z * sigma + mean, 0.0), top))
+                     for z in standard_normal[first:first + n]])
+    return rows
 
 
 def channel_calibration(params: PsdParams) -> tuple[tuple[float, ...], tuple[float, ...]]:
@@ -338,7 +347,13 @@ class PsdAdc:
 
     def block(self, offset_m: np.ndarray, illuminance_lx: float,
               beam_present: bool = True) -> np.ndarray:
-        """ADC codes (4, samples_per_trigger), uint16, rows X1, X2, Y1, Y2.
+        """ADC codes (4, samples_per_trigger), uint16, rows X1, X2, Y1, Y2 (:meth:`block_rows`
+        as an array: what ``/psd/raw`` carries)."""
+        return np.array(self.block_rows(offset_m, illuminance_lx, beam_present), dtype=np.uint16)
+
+    def block_rows(self, offset_m: np.ndarray, illuminance_lx: float,
+                   beam_present: bool = True) -> list[list[int]]:
+        """ADC codes as four rows X1, X2, Y1, Y2 of ``samples_per_trigger`` ints.
 
         Parameters
         ----------
@@ -366,5 +381,4 @@ class PsdAdc:
                 self._gains[channel], p.channel_offsets_v[channel], p)
             means.append(voltage * self._inv_lsb)
             sigmas.append(math.sqrt(noise * noise + self._adc_noise_v2) * self._inv_lsb)
-        return quantise_samples(np.array(means), np.array(sigmas),
-                                self._noise.take(4 * n).reshape(4, n))
+        return quantise_rows(means, sigmas, self._noise.take(4 * n).tolist(), n)

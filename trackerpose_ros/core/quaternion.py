@@ -12,6 +12,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 # Below this rotation angle [rad] the series forms avoid dividing by the angle.
 SMALL_ANGLE_RAD = 1e-8
@@ -80,7 +81,7 @@ def quat_normalize(q: np.ndarray) -> np.ndarray:
     return q / math.sqrt(x * x + y * y + z * z + w * w)
 
 
-def matrix_from_rotvec(rotvec_rad: np.ndarray) -> np.ndarray:
+def matrix_from_rotvec(rotvec_rad: ArrayLike) -> np.ndarray:
     """Rotation matrix of the rotation vector ``θ n`` [rad] (scipy ``Rotation.from_rotvec``)."""
     return quat_to_matrix(quat_exp(np.asarray(rotvec_rad, dtype=float)))
 

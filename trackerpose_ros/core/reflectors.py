@@ -27,9 +27,12 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from mypy_extensions import mypyc_attr
+
 INCH_M = 0.0254
 
 
+@mypyc_attr(native_class=False)  # a Python class: validate() names bad values
 @dataclass(frozen=True)
 class Reflector:
     """One SMR type (a catalogue entry; lengths in metres, angles in radians)."""

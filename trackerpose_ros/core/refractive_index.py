@@ -19,6 +19,7 @@ Every function broadcasts over numpy arrays and returns a float for scalar input
 from __future__ import annotations
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 # Red He-Ne laser, iodine-stabilised value rounded as used by trackers' interferometers.
 HENE_VACUUM_WAVELENGTH_M = 632.991e-9
@@ -105,9 +106,9 @@ def _ciddor_terms(wavelength_vac_m, temperature_c, pressure_pa, relative_humidit
     return s, rho_a / rho_axs, rho_v / _RHO_VS, r_axs, r_vs, co2
 
 
-def ciddor_index(wavelength_vac_m: np.ndarray, temperature_c: np.ndarray,
-                 pressure_pa: np.ndarray, relative_humidity: np.ndarray,
-                 co2_ppm: np.ndarray = 450.0) -> np.ndarray | float:
+def ciddor_index(wavelength_vac_m: ArrayLike, temperature_c: ArrayLike,
+                 pressure_pa: ArrayLike, relative_humidity: ArrayLike,
+                 co2_ppm: ArrayLike = 450.0) -> np.ndarray | float:
     """Phase refractive index of moist air, Ciddor (1996) as in NIST EMT A-III.
 
     Parameters
@@ -133,9 +134,9 @@ def ciddor_index(wavelength_vac_m: np.ndarray, temperature_c: np.ndarray,
     return _out(1.0 + ratio_a * r_axs + ratio_v * r_vs)
 
 
-def ciddor_group_index(wavelength_vac_m: np.ndarray, temperature_c: np.ndarray,
-                       pressure_pa: np.ndarray, relative_humidity: np.ndarray,
-                       co2_ppm: np.ndarray = 450.0) -> np.ndarray | float:
+def ciddor_group_index(wavelength_vac_m: ArrayLike, temperature_c: ArrayLike,
+                       pressure_pa: ArrayLike, relative_humidity: ArrayLike,
+                       co2_ppm: ArrayLike = 450.0) -> np.ndarray | float:
     """Group refractive index ``n_g = n − λ dn/dλ`` of Ciddor's equation, for an ADM.
 
     The reduced refractivities are replaced by their group counterparts ``r + 2 S dr/dS``
@@ -169,10 +170,10 @@ def edlen_index(wavelength_vac_m: np.ndarray, temperature_c: np.ndarray,
     return _out(n_tp - 1e-10 * (292.75 / (t + _KELVIN)) * (3.7345 - 0.0401 * s) * p_v)
 
 
-def within_validity(temperature_c: np.ndarray, pressure_pa: np.ndarray,
-                    relative_humidity: np.ndarray,
-                    wavelength_vac_m: np.ndarray = HENE_VACUUM_WAVELENGTH_M,
-                    co2_ppm: np.ndarray = 450.0) -> np.ndarray | bool:
+def within_validity(temperature_c: ArrayLike, pressure_pa: ArrayLike,
+                    relative_humidity: ArrayLike,
+                    wavelength_vac_m: ArrayLike = HENE_VACUUM_WAVELENGTH_M,
+                    co2_ppm: ArrayLike = 450.0) -> np.ndarray | bool:
     """Whether the inputs lie inside the stated range of validity (NIST EMT §VI limits).
 
     Returns a bool (or a bool array for array inputs); callers decide whether to warn.

@@ -10,6 +10,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from mypy_extensions import mypyc_attr
 
 from trackerpose_ros.core.clock import RigTiming
 from trackerpose_ros.core.environment import AirState, EnvironmentParams, air_state
@@ -23,6 +24,7 @@ from trackerpose_ros.core.trajectory import TrajectoryParams, joint_trajectory
 from trackerpose_ros.core.trigger_table import TriggerTable
 
 
+@mypyc_attr(native_class=False)  # a Python class: validate() names bad values
 @dataclass(frozen=True)
 class ScenarioParams:
     """The shared parameter groups (``/**`` section of the rig config)."""

@@ -20,9 +20,10 @@ import numpy as np
 from trackerpose_ros.core.params import check_shape
 
 
-def spherical_to_cartesian(distance_m: float, azimuth_rad: float,
-                           elevation_rad: float) -> np.ndarray:
-    """Point ``(x, y, z)`` [m] in the tracker frame from ``(L, az, el)``."""
+def spherical_to_cartesian(distance_m: float | np.ndarray, azimuth_rad: float | np.ndarray,
+                           elevation_rad: float | np.ndarray) -> np.ndarray:
+    """Point ``(x, y, z)`` [m] in the tracker frame from ``(L, az, el)`` (floats, or arrays
+    broadcast together: then the first axis is x, y, z)."""
     ce = np.cos(elevation_rad)
     return np.array([distance_m * ce * np.cos(azimuth_rad),
                      distance_m * ce * np.sin(azimuth_rad),

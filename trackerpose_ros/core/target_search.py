@@ -104,7 +104,7 @@ def spiral_scan(elapsed_s: float | np.ndarray, radius_rad: float, pitch_rad: flo
     #                                             + b θ̇² (−2 s − θ c, 2 c − θ s).
     tangent = np.stack([c - theta * s, s + theta * c], axis=-1)
     normal = np.stack([-2.0 * s - theta * c, 2.0 * c - theta * s], axis=-1)
-    offset = b * theta[..., None] * np.stack([c, s], axis=-1)
+    offset = b * theta[..., None] * np.stack([c, s], axis=-1)  # type: ignore[index]
     rate = b * theta_dot[..., None] * tangent
     acceleration = b * (theta_ddot[..., None] * tangent + (theta_dot * theta_dot)[..., None]
                         * normal)

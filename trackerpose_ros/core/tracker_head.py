@@ -17,10 +17,12 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+from mypy_extensions import mypyc_attr
 
 from trackerpose_ros.core import motor
 from trackerpose_ros.core.motor import MotorParams
@@ -45,6 +47,7 @@ def _motor_param(name: str, description: str) -> Any:
                  high=f.metadata['high'])
 
 
+@mypyc_attr(native_class=False)  # a Python class: validate() names bad values
 @dataclass(frozen=True)
 class TrackerHeadParams:
     """Tracker head (YAML prefix ``head.``): both axes, encoders, interferometer, ideal mode."""
@@ -171,7 +174,7 @@ class TrackerHead:
     """
 
     def __init__(self, params: TrackerHeadParams, rng: np.random.Generator,
-                 initial_angles_rad: np.ndarray = (0.0, 0.0)) -> None:
+                 initial_angles_rad: Sequence[float] | np.ndarray = (0.0, 0.0)) -> None:
         self.params = params
         self._noise = NormalStream(rng)
         self._motors = axis_motor_params(params)
@@ -239,7 +242,8 @@ class TrackerHead:
         """Motor currents [A]."""
         return np.array([self._state[0][0], self._state[1][0]])
 
-    def encoder_angles_rad(self, bias_rad: np.ndarray = (0.0, 0.0)) -> np.ndarray:
+    def encoder_angles_rad(self, bias_rad: Sequence[float] | np.ndarray = (0.0, 0.0)
+                           ) -> np.ndarray:
         """Encoder readings [rad]: true angles plus zero offsets ``bias_rad`` and noise, quantised
         to whole counts."""
         q = self._encoder_q
@@ -260,6 +264,7 @@ class TrackerHead:
         return p.ifm_resolution_m * round(reading / p.ifm_resolution_m)
 
 
+@mypyc_attr(native_class=False)  # a Python class: validate() names bad values
 @dataclass(frozen=True)
 class TrackerModeParams:
     """How the tracker head is driven and which index its raw distance assumes."""

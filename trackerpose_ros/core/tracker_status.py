@@ -30,6 +30,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 from enum import IntEnum
 
+from mypy_extensions import mypyc_attr
+
 from trackerpose_ros.core.distance_modes import DistancePhase
 from trackerpose_ros.core.params import param, validate
 
@@ -54,6 +56,7 @@ class TrackerState(IntEnum):
     NOT_READY = 3
 
 
+@mypyc_attr(native_class=False)  # a Python class: validate() names bad values
 @dataclass(frozen=True)
 class TrackerStatusParams:
     """Status reporting of the tracker (YAML prefix ``status.`` of ``tracker_head``)."""

@@ -15,12 +15,14 @@ from dataclasses import dataclass
 from functools import lru_cache
 
 import numpy as np
+from mypy_extensions import mypyc_attr
 
 from trackerpose_ros.core.params import param, validate
 
 _TWO_PI = 2.0 * math.pi
 
 
+@mypyc_attr(native_class=False)  # a Python class: validate() names bad values
 @dataclass(frozen=True)
 class TrajectoryParams:
     """The scenario's joint trajectory (YAML section ``trajectory``).

@@ -11,6 +11,8 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
+from mypy_extensions import mypyc_attr
+
 from trackerpose_ros.core.params import param, validate
 
 
@@ -44,6 +46,7 @@ class DelayLine:
         return len(self._queue)
 
 
+@mypyc_attr(native_class=False)  # a Python class: validate() names bad values
 @dataclass(frozen=True)
 class LinkParams:
     """The sensor's link to the rest of the rig (every sensor node)."""

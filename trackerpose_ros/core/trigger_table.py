@@ -81,4 +81,4 @@ class TriggerTable:
         """The true air and light at trigger ``k`` (floats, as ``air_state`` of one instant)."""
         block = self.block(k)
         i = k - block.first
-        return AirState(*(float(values[i]) for values in block.air))
+        return AirState(*(float(values[i]) for values in block.air))  # type: ignore[index]  # arrays

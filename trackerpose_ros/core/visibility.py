@@ -27,12 +27,15 @@ from dataclasses import dataclass
 from typing import NamedTuple
 
 import numpy as np
+from mypy_extensions import mypyc_attr
+from numpy.typing import ArrayLike
 
 from trackerpose_ros.core.params import param, validate
 
 STANDARD_GRAVITY_MPS2 = 9.80665
 
 
+@mypyc_attr(native_class=False)  # a Python class: validate() names bad values
 @dataclass(frozen=True)
 class VisibilityParams:
     """When the tracker sees the SMR (YAML prefix ``visibility.`` of ``tracker_head``)."""
@@ -108,7 +111,7 @@ VISIBLE = VisibilityCheck(math.nan, 0.0, 0.0, 0.0, True, True, False, False)
 Vector = tuple[float, float, float]
 
 
-def _vector(name: str, value: np.ndarray) -> Vector:
+def _vector(name: str, value: ArrayLike) -> Vector:
     """A 3-vector as floats, shape-checked as ``check_shape`` does: the checks below run per
     trigger, and scalar arithmetic on three floats is several times faster than numpy on arrays
     this small."""
@@ -141,8 +144,8 @@ def incidence_angle_rad(p_smr_m: np.ndarray, smr_axis: np.ndarray) -> float:
     return _incidence_rad(_vector('p_smr_m', p_smr_m), _vector('smr_axis', smr_axis))
 
 
-def check_visibility(params: VisibilityParams, p_smr_m: np.ndarray, velocity_mps: np.ndarray,
-                     acceleration_mps2: np.ndarray, smr_axis: np.ndarray) -> VisibilityCheck:
+def check_visibility(params: VisibilityParams, p_smr_m: ArrayLike, velocity_mps: ArrayLike,
+                     acceleration_mps2: ArrayLike, smr_axis: ArrayLike) -> VisibilityCheck:
     """Apply the range, acceptance and tracking limits to one sample of the SMR.
 
     Parameters

@@ -27,10 +27,12 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from mypy_extensions import mypyc_attr
 
 from trackerpose_ros.core.params import param, validate
 
 
+@mypyc_attr(native_class=False)  # a Python class: validate() names bad values
 @dataclass(frozen=True)
 class WarmupParams:
     """Warm-up drift of the head (YAML prefix ``warmup.`` of ``tracker_head``)."""

@@ -29,7 +29,7 @@ from typing import Any
 import numpy as np
 from matplotlib.figure import Figure
 
-from trackerpose_ros.calibration.measure import NestScenario
+from trackerpose_ros.calibration.nest_scenario import NestScenario
 from trackerpose_ros.config import apply_set, default_config_path, load_rig_config
 from trackerpose_ros.core.spherical import spherical_to_cartesian
 from trackerpose_ros.core.tracker_head import wrap_angle_rad

@@ -20,6 +20,7 @@ from dataclasses import dataclass, field
 from typing import Any, Protocol
 
 import numpy as np
+from mypy_extensions import mypyc_attr
 
 from trackerpose_ros.core.centroid import CentroidParams, FpgaCentroid
 from trackerpose_ros.core.clock import RigTiming, TriggerClock
@@ -61,6 +62,13 @@ class HeadController(Protocol):
         """Voltages [V] (2,) for azimuth and elevation, applied from the next trigger."""
 
 
+class Recorder(Protocol):
+    """Where a run's signals go: a :class:`Recording`, or a tap of one's own around it."""
+
+    def add(self, name: str, stamp_s: float, value: Any) -> None:
+        """Record ``value`` of signal ``name`` stamped ``stamp_s``."""
+
+
 class MeasurementStage(Protocol):
     """A stage fed by the rig's measurements (compensator, fusion)."""
 
@@ -89,6 +97,7 @@ class Recording:
         return sorted(self.signals)
 
 
+@mypyc_attr(native_class=False)  # a Python class: validate() names bad values
 @dataclass(frozen=True)
 class RigParams:
     """Every block parameter of the rig, grouped as the nodes read them."""
@@ -200,13 +209,13 @@ class Rig:
         """``measure(τ)`` as a function of the trigger index."""
         return lambda k: measure(self.clock.scenario_time_s(k))
 
-    def _deliver(self, topic: str, stamp_index: int, value: Any, recording: Recording) -> None:
+    def _deliver(self, topic: str, stamp_index: int, value: Any, recording: Recorder) -> None:
         stamp_s = self.clock.stamp_ns(stamp_index) * 1e-9
         recording.add(topic, stamp_s, value)
         for stage in self.stages:
             stage.on_sample(topic, stamp_s, value, self.k)
 
-    def step(self, recording: Recording) -> None:
+    def step(self, recording: Recorder) -> None:
         """Run trigger ``self.k`` through every block."""
         k = self.k
         tau_s = self.clock.scenario_time_s(k)
@@ -221,8 +230,8 @@ class Rig:
         head = self.tracker.trigger(tau_s, dt_s, voltages_v)
         recording.add('/rig/truth/head', stamp_s, head.true_angles_rad)
         recording.add('/tracker/head/joint_states', stamp_s, head.encoder_angles_rad)
-        block, _ = self.psd.block(tau_s, head.true_angles_rad)
-        x_m, y_m, signal = self.centroid.process(block)
+        rows, _ = self.psd.block_rows(tau_s, head.true_angles_rad)
+        x_m, y_m, signal = self.centroid.process_rows(rows)
         spot = np.array([x_m, y_m])
         recording.add('/psd/centroid', stamp_s, (x_m, y_m, signal))
         if self.controller is not None:
@@ -241,8 +250,9 @@ class Rig:
         self.k += 1
 
     def run(self, duration_s: float, progress: Callable[[float], None] | None = None,
-            recording: Recording | None = None) -> Recording:
-        """Run ``duration_s`` of rig time; ``progress(fraction)`` is called about every 5 %."""
+            recording: Recorder | None = None) -> Any:
+        """Run ``duration_s`` of rig time into ``recording`` (default: a new :class:`Recording`),
+        which is returned; ``progress(fraction)`` is called about every 5 %."""
         recording = recording if recording is not None else Recording()
         n = round(duration_s * self.params.scenario.timing.trigger_rate_hz)
         every = max(1, n // 20)
@@ -259,7 +269,7 @@ class CompensatorStage:
     node's block, called the same way), and with ``covariance`` its position covariance (3, 3)
     as ``/tracker/point_cov``."""
 
-    def __init__(self, compensator: EnvironmentCompensator, recording: Recording,
+    def __init__(self, compensator: EnvironmentCompensator, recording: Recorder,
                  covariance: bool = False) -> None:
         self.compensator = compensator
         self.recording = recording
