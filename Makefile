@@ -9,7 +9,7 @@ DEMO_SECONDS ?= 5
 # The modules setup.py compiles with mypyc (trackerpose_ros/compilation.py): editing one
 # rebuilds (until then the package runs their sources, with a warning).
 COMPILED_SOURCES := $(wildcard trackerpose_ros/core/*.py) trackerpose_ros/sim/rig.py \
-    trackerpose_ros/calibration/nest_scenario.py
+    trackerpose_ros/sim/scenario_feed.py trackerpose_ros/calibration/nest_scenario.py
 
 setup: $(VENV)/.installed
 

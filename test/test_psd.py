@@ -241,19 +241,22 @@ def test_the_rows_on_python_floats_are_numpys_rint_and_clip_code_for_code():
     that reach past both ends of the range and means on exact half codes (ties to even)."""
     rng = np.random.default_rng(3)
     n = 500
-    means = np.array([2.5, 4094.5, 1200.25, -3.0])
-    sigmas = np.array([0.0, 3.0, 40.0, 2.0])
-    z = rng.standard_normal((4, n))
+    means = np.array([2.5, 4094.5, 1200.25, -3.0, 0.49999999999999994, 0.5, 1.5, 4095.0])
+    sigmas = np.array([0.0, 3.0, 40.0, 2.0, 0.0, 0.0, 0.0, 0.0])
+    z = rng.standard_normal((8, n))
     expected = np.clip(np.rint(z * sigmas[:, None] + means[:, None]), 0, 4095).astype(np.uint16)
-    rows = quantise_rows(means.tolist(), sigmas.tolist(), z.ravel().tolist(), n)
+    rows = [row for first in (0, 4) for row in quantise_rows(
+        means[first:first + 4].tolist(), sigmas[first:first + 4].tolist(),
+        z[first:first + 4].ravel().tolist(), n)]
     np.testing.assert_array_equal(np.array(rows, dtype=np.uint16), expected)
     assert rows[0] == [2] * n   # 2.5 rounds to the even code
     assert 0 in rows[3] and 4095 in rows[1]
+    assert [row[0] for row in rows[4:]] == [0, 0, 2, 4095]   # just below ½, ½, 1.5, the top
 
 
 def test_block_rows_are_the_block():
     p = PsdParams(samples_per_trigger=16)
-    rows = PsdAdc(p, np.random.default_rng(4)).block_rows(np.array([1e-4, -2e-4]), 800.0)
+    rows = PsdAdc(p, np.random.default_rng(4)).block_rows(1e-4, -2e-4, 800.0)
     block = PsdAdc(p, np.random.default_rng(4)).block(np.array([1e-4, -2e-4]), 800.0)
     assert all(type(code) is int for row in rows for code in row)
     np.testing.assert_array_equal(np.array(rows), block)

@@ -37,7 +37,7 @@ COMPILED_MODULES = tuple(f'trackerpose_ros.{name}' for name in (
     'core.reflectors', 'core.refractive_index', 'core.robot_motion', 'core.scenario',
     'core.spherical', 'core.target_search', 'core.tracker_head', 'core.tracker_status',
     'core.trajectory', 'core.transport', 'core.trigger_table', 'core.vibration',
-    'core.visibility', 'core.warmup', 'sim.rig'))
+    'core.visibility', 'core.warmup', 'sim.rig', 'sim.scenario_feed'))
 
 
 class StaleBuildWarning(UserWarning):

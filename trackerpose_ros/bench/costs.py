@@ -5,7 +5,7 @@ the recorder.
   starts it: import time, the interpreter's whole run and peak RSS (min/max over repeats), and
   which scipy subpackages it loaded (a rig start runs ~11 of these on 2 cores).
 
-* :func:`offline_runner`: ``Rig(rig_params(config)).run(duration_s)``
+* :func:`offline_runner`: ``Rig(rig_params(config), parallel=...).run(duration_s)``
   (:mod:`trackerpose_ros.sim.rig`): rig seconds per wall second, and per CPU second of this
   process (on a shared machine the wall figure carries the other work; the CPU one less so).
 * :func:`ekf_costs`: ``ErrorStateEkf`` (:mod:`trackerpose_ros.core.ekf`) with the rig's
@@ -90,14 +90,16 @@ def node_startup(config: Mapping[str, Any], repeats: int = 3) -> dict[str, dict[
     return out
 
 
-def offline_runner(config: Mapping[str, Any], duration_s: float) -> OfflineResult:
-    """Run the offline runner over ``duration_s`` of scenario time; wall time taken."""
+def offline_runner(config: Mapping[str, Any], duration_s: float,
+                   parallel: bool = False) -> OfflineResult:
+    """Run the offline runner over ``duration_s`` of scenario time; wall time taken (CPU time of
+    this process: with ``parallel`` the scenario side runs in a worker, ``sim.scenario_feed``)."""
     from trackerpose_ros.sim.rig import Rig, rig_params
 
-    rig = Rig(rig_params(config))
-    start, cpu = time.perf_counter(), time.process_time()
-    rig.run(duration_s)
-    return OfflineResult(duration_s, time.perf_counter() - start, time.process_time() - cpu)
+    with Rig(rig_params(config), parallel=parallel) as rig:
+        start, cpu = time.perf_counter(), time.process_time()
+        rig.run(duration_s)
+        return OfflineResult(duration_s, time.perf_counter() - start, time.process_time() - cpu)
 
 
 def ekf_costs(config: Mapping[str, Any], n: int) -> dict[str, float]:

@@ -114,9 +114,11 @@ def table(report: Mapping[str, Any]) -> str:
         _split_rows(report['split'], row)
     if 'offline' in report:
         o = report['offline']
-        row('offline runner', f'{o["real_time_factor"]:.1f}× real time '
-            f'({o["duration_s"]:g} s in {o["wall_s"]:.2f} s wall; '
-            f'{o["cpu_real_time_factor"]:.1f}× per CPU second)', o)
+        one = o['one_process']
+        row(f'offline runner ({o["build"]})', f'{o["real_time_factor"]:.1f}× real time with '
+            f'its scenario side in a second process ({o["duration_s"]:g} s in '
+            f'{o["wall_s"]:.2f} s wall); {one["real_time_factor"]:.1f}× in one process '
+            f'({one["cpu_real_time_factor"]:.1f}× per CPU second)', o)
     if 'ekf_us' in report:
         e = report['ekf_us']
         row('EKF cost per step (median)', ', '.join(

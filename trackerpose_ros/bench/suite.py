@@ -174,9 +174,12 @@ def run_bench(config: Mapping[str, Any], settings: BenchSettings, out_dir: Path,
             lambda: {'nodes': costs.node_startup(config, s.startup_repeats)}, say,
             'node start-up (module import in a fresh interpreter)')
     if 'offline' in s.parts:
-        report['offline'] = _section(
-            lambda: costs.offline_runner(config, s.offline_duration_s).as_dict(), say,
-            'offline runner')
+        def offline():
+            from trackerpose_ros import compilation
+            two = costs.offline_runner(config, s.offline_duration_s, parallel=True)
+            one = costs.offline_runner(config, s.offline_duration_s, parallel=False)
+            return {**two.as_dict(), 'one_process': one.as_dict(), 'build': compilation.mode}
+        report['offline'] = _section(offline, say, 'offline runner')
     if 'ekf' in s.parts:
         report['ekf_us'] = _section(lambda: costs.ekf_costs(config, s.ekf_triggers), say,
                                     'EKF update cost')

@@ -16,11 +16,12 @@ from trackerpose_ros.core.encoder import EncoderParams, quantise_angle
 from trackerpose_ros.core.environment import AirState, EnvironmentSensorParams, EnvironmentSensors
 from trackerpose_ros.core.imu import ImuModel, ImuParams
 from trackerpose_ros.core.kinematics import flange_pose_tracker
+from trackerpose_ros.core.params import check_shape
 from trackerpose_ros.core.psd import PsdAdc, PsdParams
 from trackerpose_ros.core.reflectors import reflector
 from trackerpose_ros.core.refractive_index import ciddor_group_index, ciddor_index
 from trackerpose_ros.core.scenario import Scenario
-from trackerpose_ros.core.spherical import cartesian_to_spherical, lateral_offset_m
+from trackerpose_ros.core.spherical import cartesian_to_spherical, lateral_offset_hv, spherical_of
 from trackerpose_ros.core.tracker_head import (
     TrackerHead,
     TrackerHeadParams,
@@ -179,7 +180,8 @@ class TrackerDevice:
     def trigger(self, tau_s: float, dt_s: float, voltages_v: np.ndarray) -> HeadSample:
         """Move the head over the last ``dt_s`` and sample it at scenario time ``tau_s``."""
         target_m = self.scenario.instrument_target_m(tau_s)
-        distance_m, target_az, target_el = cartesian_to_spherical(target_m)
+        x_m, y_m, z_m = target_xyz = tuple(check_shape('target_m', target_m, (3,)).tolist())
+        distance_m, target_az, target_el = spherical_of(x_m, y_m, z_m)
         if dt_s > 0.0:
             if self.mode.pointing_mode == 'closed_loop':
                 self.head.step(voltages_v, dt_s)
@@ -196,8 +198,8 @@ class TrackerDevice:
             drift_m, drift_rad = warmup_drift(self.warmup_params, tau_s)
             bias_rad = bias_rad + drift_rad
         encoder_rad = self.head.encoder_angles_rad(bias_rad)
-        velocity_mps, acceleration_mps2 = self.motion.update(target_m, dt_s)
-        visibility = check_visibility(self.visibility_params, target_m, velocity_mps,
+        velocity_mps, acceleration_mps2 = self.motion.update(target_xyz, dt_s)
+        visibility = check_visibility(self.visibility_params, target_xyz, velocity_mps,
                                       acceleration_mps2, self._smr_axis(tau_s, target_m))
         return HeadSample(self.head.true_angles_rad, encoder_rad,
                           self.head.speeds_radps, self.head.currents_a,
@@ -254,12 +256,13 @@ class PsdDevice:
     def block_rows(self, tau_s: float, true_angles_rad: np.ndarray
                    ) -> tuple[list[list[int]], bool]:
         """:meth:`block` with the codes as four rows of ints (``PsdAdc.block_rows``)."""
-        offset = lateral_offset_m(self.scenario.instrument_target_m(tau_s), true_angles_rad[0],
-                                  true_angles_rad[1])
+        offset_h_m, offset_v_m = lateral_offset_hv(self.scenario.instrument_target_m(tau_s),
+                                                   true_angles_rad[0], true_angles_rad[1])
         blocked = self.scenario.beam_blocked(tau_s)
         light = float(self.scenario.air(tau_s).illuminance_lx)
-        offset = offset + self.scenario.errors.ambient_offset_m(light, self.params)
-        return self.psd.block_rows(offset, light, beam_present=not blocked), blocked
+        ambient_h_m, ambient_v_m = self.scenario.errors.ambient_offset_hv(light, self.params)
+        return self.psd.block_rows(offset_h_m + ambient_h_m, offset_v_m + ambient_v_m, light,
+                                   beam_present=not blocked), blocked
 
 
 class ImuDevice:

@@ -236,8 +236,13 @@ class SystematicErrors:
 
     def ambient_offset_m(self, illuminance_lx: float, psd: PsdParams) -> np.ndarray:
         """Lateral offset [m] equivalent to the ambient spot shift (spot / (2 · receiver gain))."""
+        return np.array(self.ambient_offset_hv(illuminance_lx, psd))
+
+    def ambient_offset_hv(self, illuminance_lx: float, psd: PsdParams) -> tuple[float, float]:
+        """:meth:`ambient_offset_m` as two floats ``(d_h, d_v)`` [m]."""
         if not self._ambient:
-            return np.zeros(2)
-        shift = ambient_spot_shift_m(illuminance_lx, np.asarray(self.params.ambient_centroid_m),
-                                     psd)
-        return shift / (2.0 * psd.receiver_gain)
+            return 0.0, 0.0
+        shift_x, shift_y = ambient_spot_shift_m(
+            illuminance_lx, np.asarray(self.params.ambient_centroid_m), psd).tolist()
+        per_offset = 2.0 * psd.receiver_gain
+        return shift_x / per_offset, shift_y / per_offset

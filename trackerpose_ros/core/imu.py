@@ -18,6 +18,7 @@ import numpy as np
 from mypy_extensions import mypyc_attr
 
 from trackerpose_ros.core.params import check_shape, param, validate
+from trackerpose_ros.core.randomness import NormalStream
 
 STANDARD_GRAVITY_MPS2 = 9.80665  # 3rd CGPM (1901): converts the datasheet's g to m/s².
 
@@ -69,6 +70,10 @@ def white_noise_covariance(density_per_sqrthz: float, rate_hz: float) -> np.ndar
 class ImuModel:
     """One IMU: holds the current biases and draws noise from ``rng``.
 
+    Per sample it runs on Python floats (the three axes are too few for numpy's per-call cost)
+    with the noise from a :class:`~trackerpose_ros.core.randomness.NormalStream`: the values
+    and arithmetic of ``rng.standard_normal((4, 3))`` and the array expressions, one for one.
+
     Parameters
     ----------
     params : ImuParams
@@ -79,9 +84,19 @@ class ImuModel:
 
     def __init__(self, params: ImuParams, rng: np.random.Generator) -> None:
         self.params = params
-        self._rng = rng
-        self.accel_bias_mps2 = np.array(params.accel_bias_initial_mps2)
-        self.gyro_bias_radps = np.array(params.gyro_bias_initial_radps)
+        self._noise = NormalStream(rng, chunk=12 * 256)
+        self._accel_bias = [float(b) for b in params.accel_bias_initial_mps2]
+        self._gyro_bias = [float(b) for b in params.gyro_bias_initial_radps]
+
+    @property
+    def accel_bias_mps2(self) -> np.ndarray:
+        """The current accelerometer bias [m/s²] (3,)."""
+        return np.array(self._accel_bias)
+
+    @property
+    def gyro_bias_radps(self) -> np.ndarray:
+        """The current gyroscope bias [rad/s] (3,)."""
+        return np.array(self._gyro_bias)
 
     def measure(self, specific_force_mps2: np.ndarray, angular_rate_radps: np.ndarray,
                 dt_s: float) -> tuple[np.ndarray, np.ndarray]:
@@ -98,22 +113,23 @@ class ImuModel:
         -------
         accel_mps2, gyro_radps : ndarray of shape (3,)
         """
-        force = check_shape('specific_force_mps2', specific_force_mps2, (3,))
-        rate = check_shape('angular_rate_radps', angular_rate_radps, (3,))
+        force = check_shape('specific_force_mps2', specific_force_mps2, (3,)).tolist()
+        rate = check_shape('angular_rate_radps', angular_rate_radps, (3,)).tolist()
         if not 0.0 < dt_s < math.inf:
             raise ValueError(f'dt_s [s] must be positive and finite, got {dt_s!r}')
         p = self.params
-        draws = self._rng.standard_normal((4, 3))
-        accel = force + self.accel_bias_mps2 + white_noise_sigma(
-            p.accel_noise_density_mps2_per_sqrthz, dt_s) * draws[0]
-        gyro = rate + self.gyro_bias_radps + white_noise_sigma(
-            p.gyro_noise_density_radps_per_sqrthz, dt_s) * draws[1]
+        draws = self._noise.take(12).tolist()
+        accel_sigma = white_noise_sigma(p.accel_noise_density_mps2_per_sqrthz, dt_s)
+        gyro_sigma = white_noise_sigma(p.gyro_noise_density_radps_per_sqrthz, dt_s)
         root_dt = math.sqrt(dt_s)
-        self.accel_bias_mps2 = self.accel_bias_mps2 + (
-            p.accel_bias_random_walk_mps3_per_sqrthz * root_dt) * draws[2]
-        self.gyro_bias_radps = self.gyro_bias_radps + (
-            p.gyro_bias_random_walk_radps2_per_sqrthz * root_dt) * draws[3]
-        return accel, gyro
+        accel_walk = p.accel_bias_random_walk_mps3_per_sqrthz * root_dt
+        gyro_walk = p.gyro_bias_random_walk_radps2_per_sqrthz * root_dt
+        accel_bias, gyro_bias = self._accel_bias, self._gyro_bias
+        accel = [force[i] + accel_bias[i] + accel_sigma * draws[i] for i in range(3)]
+        gyro = [rate[i] + gyro_bias[i] + gyro_sigma * draws[3 + i] for i in range(3)]
+        self._accel_bias = [accel_bias[i] + accel_walk * draws[6 + i] for i in range(3)]
+        self._gyro_bias = [gyro_bias[i] + gyro_walk * draws[9 + i] for i in range(3)]
+        return np.array(accel), np.array(gyro)
 
     def accel_covariance(self) -> np.ndarray:
         """Accelerometer white-noise covariance at the nominal rate [(m/s²)²] (3×3)."""

@@ -288,21 +288,35 @@ def adc_codes(voltages_v: np.ndarray, params: PsdParams, rng: np.random.Generato
     return np.array(rows, dtype=np.uint16).reshape(4, n)
 
 
-def quantise_rows(mean_codes: Sequence[float], sigma_codes: Sequence[float],
-                  standard_normal: Sequence[float], n: int) -> list[list[int]]:
+def quantise_rows(mean_codes: list[float], sigma_codes: list[float],
+                  standard_normal: list[float], n: int) -> list[list[int]]:
     """Codes ``rint(mean + σ · z)`` clipped to 0…4095: four rows (X1, X2, Y1, Y2) of ``n`` ints,
     from ``4 n`` standard normals ``z`` in row order and the per-channel mean and σ in codes.
 
-    On Python floats (the per-trigger path; numpy's per-call cost dominated at 64 samples):
-    ``z · σ + mean`` is the same IEEE operation numpy does, ``round`` rounds half to even as
-    ``numpy.rint`` does, and clipping before rounding gives the same code as after.
+    On Python floats (the per-trigger path; numpy's per-call cost dominated at 64 samples), the
+    same codes as ``clip(rint(z · σ + mean), 0, 4095)``: ``z · σ + mean`` is numpy's IEEE
+    operation, and for 0.5 < v < 4095 ``int(v + 0.5)`` is ⌊v + ½⌋ exactly (v + ½ is exact, or
+    rounds only at a power of two, which is itself an integer), with a tie (v = k + ½, where
+    ``code − v`` is exact) taken to the even code as ``rint`` does; v ≤ ½ gives 0.
     """
     top = float(ADC_MAX_CODE)
-    rows = []
+    rows: list[list[int]] = []
     for channel in range(4):
-        mean, sigma, first = mean_codes[channel], sigma_codes[channel], channel * n
-        rows.append([round(min(max(z * sigma + mean, 0.0), top))
-                     for z in standard_normal[first:first + n]])
+        mean = mean_codes[channel]
+        sigma = sigma_codes[channel]
+        row: list[int] = []
+        for i in range(channel * n, channel * n + n):
+            v = standard_normal[i] * sigma + mean
+            if v <= 0.5:
+                row.append(0)
+            elif v >= top:
+                row.append(ADC_MAX_CODE)
+            else:
+                code = int(v + 0.5)
+                if code - v == 0.5 and code & 1:
+                    code -= 1
+                row.append(code)
+        rows.append(row)
     return rows
 
 
@@ -349,15 +363,17 @@ class PsdAdc:
               beam_present: bool = True) -> np.ndarray:
         """ADC codes (4, samples_per_trigger), uint16, rows X1, X2, Y1, Y2 (:meth:`block_rows`
         as an array: what ``/psd/raw`` carries)."""
-        return np.array(self.block_rows(offset_m, illuminance_lx, beam_present), dtype=np.uint16)
+        offset_h_m, offset_v_m = check_shape('offset_m', offset_m, (2,)).tolist()
+        return np.array(self.block_rows(offset_h_m, offset_v_m, illuminance_lx, beam_present),
+                        dtype=np.uint16)
 
-    def block_rows(self, offset_m: np.ndarray, illuminance_lx: float,
+    def block_rows(self, offset_h_m: float, offset_v_m: float, illuminance_lx: float,
                    beam_present: bool = True) -> list[list[int]]:
         """ADC codes as four rows X1, X2, Y1, Y2 of ``samples_per_trigger`` ints.
 
         Parameters
         ----------
-        offset_m : ndarray (2,)
+        offset_h_m, offset_v_m : float
             Lateral offset ``(d_h, d_v)`` of the SMR centre from the beam axis [m].
         illuminance_lx : float
             Ambient illuminance at the PSD head (``/env/illuminance``) [lx]; the share
@@ -367,8 +383,7 @@ class PsdAdc:
         """
         p = self.params
         n = p.samples_per_trigger
-        dh, dv = check_shape('offset_m', offset_m, (2,)).tolist()
-        x_m, y_m = spot_xy(dh, dv, p)
+        x_m, y_m = spot_xy(offset_h_m, offset_v_m, p)
         ambient = ambient_current_a(illuminance_lx, p)
         currents = electrode_currents(x_m, y_m, self._signal_a if beam_present else 0.0,
                                       ambient, p)

@@ -37,9 +37,14 @@ def spherical_to_cartesian(distance_m: float | np.ndarray, azimuth_rad: float | 
 def cartesian_to_spherical(p_m: np.ndarray) -> np.ndarray:
     """``(L [m], az [rad], el [rad])`` of a point in the tracker frame; ``az`` in (-π, π]."""
     x, y, z = check_shape('p_m', p_m, (3,)).tolist()
-    horizontal = math.hypot(x, y)
-    return np.array([math.sqrt(x * x + y * y + z * z), math.atan2(y, x),
-                     math.atan2(z, horizontal)])
+    return np.array(spherical_of(x, y, z))
+
+
+def spherical_of(x_m: float, y_m: float, z_m: float) -> tuple[float, float, float]:
+    """:func:`cartesian_to_spherical` on three floats (the per-trigger path)."""
+    horizontal = math.hypot(x_m, y_m)
+    return (math.sqrt(x_m * x_m + y_m * y_m + z_m * z_m), math.atan2(y_m, x_m),
+            math.atan2(z_m, horizontal))
 
 
 def spherical_jacobian(distance_m: float, azimuth_rad: float, elevation_rad: float) -> np.ndarray:
@@ -76,10 +81,16 @@ def beam_basis(azimuth_rad: float, elevation_rad: float) -> tuple[np.ndarray, np
 
 def lateral_offset_m(p_m: np.ndarray, azimuth_rad: float, elevation_rad: float) -> np.ndarray:
     """Offset ``(d_h, d_v)`` [m] of point ``p_m`` from the beam axis pointed at ``(az, el)``."""
+    return np.array(lateral_offset_hv(p_m, azimuth_rad, elevation_rad))
+
+
+def lateral_offset_hv(p_m: np.ndarray, azimuth_rad: float, elevation_rad: float
+                      ) -> tuple[float, float]:
+    """:func:`lateral_offset_m` as two floats ``(d_h, d_v)`` [m]."""
     x, y, z = check_shape('p_m', p_m, (3,)).tolist()
     ca, sa = math.cos(azimuth_rad), math.sin(azimuth_rad)
     ce, se = math.cos(elevation_rad), math.sin(elevation_rad)
-    return np.array([-sa * x + ca * y, -se * ca * x - se * sa * y + ce * z])
+    return -sa * x + ca * y, -se * ca * x - se * sa * y + ce * z
 
 
 def direction_from_offset(azimuth_rad: float, elevation_rad: float, offset_m: np.ndarray,

@@ -11,6 +11,7 @@ composed in one process evaluate each block once.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from functools import lru_cache
 from typing import NamedTuple
 
@@ -55,6 +56,9 @@ class TriggerTable:
         self._key = (robot, trajectory, environment, timing)
         self.clock = TriggerClock(timing)
         self._block: TriggerBlock | None = None
+        # Where blocks come from by index: None evaluates them here (memoised); the offline
+        # runner's scenario feed (sim/scenario_feed.py) hands in the ones a worker evaluated.
+        self.source: Callable[[int], TriggerBlock] | None = None
 
     def index(self, tau_s: float) -> int | None:
         """The trigger whose scenario time is exactly ``tau_s``, or ``None`` off the grid."""
@@ -64,7 +68,9 @@ class TriggerTable:
         """The block holding trigger ``k``."""
         block = self._block
         if block is None or not block.first <= k < block.first + BLOCK_TRIGGERS:
-            block = self._block = trigger_block(*self._key, k // BLOCK_TRIGGERS)
+            index = k // BLOCK_TRIGGERS
+            block = self._block = trigger_block(*self._key, index) if self.source is None \
+                else self.source(index)
         return block
 
     def motion(self, k: int) -> MotionSample:

@@ -189,7 +189,7 @@ class TargetMotion:
         self._position: Vector | None = None
         self._velocity: Vector | None = None
 
-    def update(self, p_m: np.ndarray, dt_s: float) -> tuple[Vector, Vector]:
+    def update(self, p_m: ArrayLike, dt_s: float) -> tuple[Vector, Vector]:
         """``(velocity_mps, acceleration_mps2)`` at the new position ``p_m``, ``dt_s`` after the
         previous one (``dt_s <= 0`` restarts the history)."""
         p = _vector('p_m', p_m)

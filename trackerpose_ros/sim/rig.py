@@ -69,6 +69,17 @@ class Recorder(Protocol):
         """Record ``value`` of signal ``name`` stamped ``stamp_s``."""
 
 
+class Sensors(Protocol):
+    """Where the rig takes its sensor samples from: a :class:`SensorSide`, or the
+    :class:`~trackerpose_ros.sim.scenario_feed.ScenarioFeed` running one in a worker."""
+
+    def arrivals(self, k: int) -> list[tuple[str, int, Any]]:
+        """``(topic, stamp_index, value)`` of every sample arriving at trigger ``k``."""
+
+    def close(self) -> None:
+        """Release what the sensors hold."""
+
+
 class MeasurementStage(Protocol):
     """A stage fed by the rig's measurements (compensator, fusion)."""
 
@@ -146,6 +157,47 @@ def rig_params(config: Mapping[str, Any]) -> RigParams:
                  if 'mirror_controller' in config else None))
 
 
+class SensorSide:
+    """The rig's sensors with their transport: ``/imu/data``, ``/joint_states``, ``/env`` (the
+    blocks of ``imu_publisher``, ``encoder_publisher`` and ``environment_sensors``).
+
+    They depend on scenario time alone, never on the closed loop, so they can run ahead of it
+    (:class:`~trackerpose_ros.sim.scenario_feed.ScenarioFeed`).
+    """
+
+    def __init__(self, params: RigParams, scenario: Scenario, clock: TriggerClock) -> None:
+        seed = params.scenario.timing.seed
+        self.clock = clock
+        self.imu = ImuDevice(scenario, params.imu, block_rng(seed, 'imu'))
+        self.encoders = EncoderDevice(scenario, params.encoder)
+        self.environment = EnvironmentDevice(scenario, params.environment_sensors,
+                                             block_rng(seed, 'environment'))
+        self.schedules: list[tuple[str, SensorSchedule, Callable[[int], Any]]] = [
+            ('/imu/data', SensorSchedule(params.imu_link, clock.decimation(params.imu.rate_hz)),
+             self._at_trigger(self.imu.measure)),
+            ('/joint_states', SensorSchedule(params.encoder_link, clock.decimation(
+                params.encoder.rate_hz)), self._at_trigger(self.encoders.measure)),
+            ('/env', SensorSchedule(params.environment_link, clock.decimation(
+                params.environment_sensors.rate_hz)), self._at_trigger(self.environment.measure)),
+        ]
+
+    def _at_trigger(self, measure: Callable[[float], Any]) -> Callable[[int], Any]:
+        """``measure(τ)`` as a function of the trigger index."""
+        return lambda k: measure(self.clock.scenario_time_s(k))
+
+    def arrivals(self, k: int) -> list[tuple[str, int, Any]]:
+        """``(topic, stamp_index, value)`` of every sample arriving at trigger ``k``, in the
+        order the rig delivers them; call once per trigger, in order."""
+        out = []
+        for topic, schedule, take in self.schedules:
+            for stamp_index, value in schedule.on_trigger(k, take):
+                out.append((topic, stamp_index, value))
+        return out
+
+    def close(self) -> None:
+        """Nothing to release (in-process)."""
+
+
 class Rig:
     """The rig's devices in trigger order.
 
@@ -162,11 +214,15 @@ class Rig:
     scenario : Scenario, optional
         The scenario model to sample (default: ``Scenario(params.scenario)``); calibration
         procedures pass one with the SMR held in a fixed nest.
+    parallel : bool
+        Evaluate the scenario's trigger blocks and the sensors in a worker process one block
+        ahead (:class:`~trackerpose_ros.sim.scenario_feed.ScenarioFeed`; the same values, on the
+        second core); not with a ``scenario`` of one's own. :meth:`close` (or ``with``) ends it.
     """
 
     def __init__(self, params: RigParams, controller: HeadController | None = None,
                  stages: list[MeasurementStage] | None = None,
-                 scenario: Scenario | None = None) -> None:
+                 scenario: Scenario | None = None, parallel: bool = False) -> None:
         if params.mode.pointing_mode == 'closed_loop' and controller is None \
                 and params.control is not None:
             # The config's mirror_controller; it also reads /tracker/spherical (its distance).
@@ -186,18 +242,16 @@ class Rig:
                                      block_rng(seed, 'distance'), params.warmup)
         self.psd = PsdDevice(self.scenario, params.psd, block_rng(seed, 'psd'))
         self.centroid = FpgaCentroid(params.centroid)
-        self.imu = ImuDevice(self.scenario, params.imu, block_rng(seed, 'imu'))
-        self.encoders = EncoderDevice(self.scenario, params.encoder)
-        self.environment = EnvironmentDevice(self.scenario, params.environment_sensors,
-                                             block_rng(seed, 'environment'))
-        self.schedules = {
-            '/imu/data': (SensorSchedule(params.imu_link, self.clock.decimation(
-                params.imu.rate_hz)), self._at_trigger(self.imu.measure)),
-            '/joint_states': (SensorSchedule(params.encoder_link, self.clock.decimation(
-                params.encoder.rate_hz)), self._at_trigger(self.encoders.measure)),
-            '/env': (SensorSchedule(params.environment_link, self.clock.decimation(
-                params.environment_sensors.rate_hz)), self._at_trigger(self.environment.measure)),
-        }
+        self.sensors: Sensors
+        if parallel:
+            if scenario is not None:
+                raise ValueError('parallel evaluates the config scenario only, not one of '
+                                 'your own')
+            from trackerpose_ros.sim.scenario_feed import ScenarioFeed
+            self.sensors = feed = ScenarioFeed(params)
+            self.scenario.table.source = feed.trigger_block
+        else:
+            self.sensors = SensorSide(params, self.scenario, self.clock)
         self.controller = controller
         self.stages = list(stages or [])
         self.voltages_v = np.zeros(2)
@@ -205,9 +259,15 @@ class Rig:
         self.pipeline = CommandPipeline(latency) if latency else None
         self.k = 0
 
-    def _at_trigger(self, measure: Callable[[float], Any]) -> Callable[[int], Any]:
-        """``measure(τ)`` as a function of the trigger index."""
-        return lambda k: measure(self.clock.scenario_time_s(k))
+    def close(self) -> None:
+        """End the worker process of a ``parallel`` rig (nothing otherwise)."""
+        self.sensors.close()
+
+    def __enter__(self) -> Rig:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
 
     def _deliver(self, topic: str, stamp_index: int, value: Any, recording: Recorder) -> None:
         stamp_s = self.clock.stamp_ns(stamp_index) * 1e-9
@@ -222,8 +282,7 @@ class Rig:
         stamp_s = self.clock.stamp_ns(k) * 1e-9
         # As tracker_head computes it from the stamps (the same float, so the same motor step).
         dt_s = 0.0 if k == 0 else (self.clock.stamp_ns(k) - self.clock.stamp_ns(k - 1)) * 1e-9
-        truth = self.scenario.robot(tau_s)
-        recording.add('/rig/truth/odom', stamp_s, truth.p_smr_m)
+        recording.add('/rig/truth/odom', stamp_s, self.scenario.smr_position(tau_s))
         voltages_v = self.voltages_v
         if self.pipeline is not None:
             voltages_v, _ = self.pipeline.voltages_for(k)
@@ -244,9 +303,8 @@ class Rig:
                       recording)
         if reading.ok:
             self._deliver('/tracker/spherical', k, reading.spherical, recording)
-        for topic, (schedule, take) in self.schedules.items():
-            for stamp_index, value in schedule.on_trigger(k, take):
-                self._deliver(topic, stamp_index, value, recording)
+        for topic, stamp_index, value in self.sensors.arrivals(k):
+            self._deliver(topic, stamp_index, value, recording)
         self.k += 1
 
     def run(self, duration_s: float, progress: Callable[[float], None] | None = None,
