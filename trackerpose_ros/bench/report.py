@@ -118,7 +118,8 @@ def table(report: Mapping[str, Any]) -> str:
         row(f'offline runner ({o["build"]})', f'{o["real_time_factor"]:.1f}× real time with '
             f'its scenario side in a second process ({o["duration_s"]:g} s in '
             f'{o["wall_s"]:.2f} s wall); {one["real_time_factor"]:.1f}× in one process '
-            f'({one["cpu_real_time_factor"]:.1f}× per CPU second)', o)
+            f'({one["cpu_real_time_factor"]:.1f}× per CPU second); the faster of two runs each',
+            o)
     if 'ekf_us' in report:
         e = report['ekf_us']
         row('EKF cost per step (median)', ', '.join(

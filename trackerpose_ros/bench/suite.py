@@ -175,10 +175,14 @@ def run_bench(config: Mapping[str, Any], settings: BenchSettings, out_dir: Path,
             'node start-up (module import in a fresh interpreter)')
     if 'offline' in s.parts:
         def offline():
+            # The faster of two runs per layout: the two vCPUs here differ by up to 1.5×.
             from trackerpose_ros import compilation
-            two = costs.offline_runner(config, s.offline_duration_s, parallel=True)
-            one = costs.offline_runner(config, s.offline_duration_s, parallel=False)
-            return {**two.as_dict(), 'one_process': one.as_dict(), 'build': compilation.mode}
+
+            def best(parallel: bool) -> costs.OfflineResult:
+                return min((costs.offline_runner(config, s.offline_duration_s, parallel)
+                            for _ in range(2)), key=lambda r: r.wall_s)
+            return {**best(True).as_dict(), 'one_process': best(False).as_dict(),
+                    'build': compilation.mode}
         report['offline'] = _section(offline, say, 'offline runner')
     if 'ekf' in s.parts:
         report['ekf_us'] = _section(lambda: costs.ekf_costs(config, s.ekf_triggers), say,

@@ -94,9 +94,11 @@ class Recording:
     signals: dict[str, tuple[list[float], list[Any]]] = field(default_factory=dict)
 
     def add(self, name: str, stamp_s: float, value: Any) -> None:
-        stamps, values = self.signals.setdefault(name, ([], []))
-        stamps.append(stamp_s)
-        values.append(value)
+        signal = self.signals.get(name)
+        if signal is None:  # (not setdefault: it would build the empty pair at every call)
+            signal = self.signals[name] = ([], [])
+        signal[0].append(stamp_s)
+        signal[1].append(value)
 
     def stamps(self, name: str) -> np.ndarray:
         return np.asarray(self.signals[name][0])
