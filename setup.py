@@ -6,6 +6,7 @@ import sys
 from glob import glob
 
 from setuptools import find_packages, setup
+from setuptools.command.build_ext import build_ext
 
 PACKAGE = 'trackerpose_ros'
 COMPILATION = runpy.run_path(os.path.join(os.path.dirname(os.path.abspath(__file__)), PACKAGE,
@@ -14,6 +15,8 @@ COMPILATION = runpy.run_path(os.path.join(os.path.dirname(os.path.abspath(__file
 
 # setup.py commands that build extensions (pip's PEP 517 hooks and colcon use these).
 BUILD_COMMANDS = {'build', 'build_ext', 'bdist_wheel', 'editable_wheel', 'develop', 'install'}
+# SHA-256 of each source as mypyc translated it; recorded once its extension is built.
+TRANSLATED = {}
 
 
 def compiled_extensions():
@@ -27,12 +30,26 @@ def compiled_extensions():
         from mypyc.build import mypycify
     except ImportError:
         return []
-    COMPILATION['write_manifest']()
+    TRANSLATED.update(COMPILATION['source_digests']())
     here = os.path.dirname(os.path.abspath(__file__))
     sources = [os.path.relpath(COMPILATION['source_path'](m), here)
                for m in COMPILATION['COMPILED_MODULES']]
     return mypycify(sources + ['--ignore-missing-imports', '--follow-imports=silent'],
                     opt_level='3', group_name=PACKAGE)
+
+
+class BuildAndRecord(build_ext):
+    """``build_ext`` that records the translated sources only after their extensions are
+    built: a build that fails leaves the old record, so the old extensions count as stale."""
+
+    def run(self):
+        super().run()
+        if TRANSLATED:
+            COMPILATION['write_manifest'](TRANSLATED)  # the source tree (editable installs)
+            built = os.path.join(self.build_lib, PACKAGE)
+            if not self.inplace and os.path.isdir(built):
+                COMPILATION['write_manifest'](TRANSLATED, os.path.join(built,
+                                                                       'compiled_sources.json'))
 
 
 # The executables of CONTRACT.md, one module each under trackerpose_ros/nodes/.
@@ -48,6 +65,7 @@ setup(
     packages=find_packages(exclude=['test']),
     package_data={PACKAGE: ['compiled_sources.json']},
     ext_modules=compiled_extensions(),
+    cmdclass={'build_ext': BuildAndRecord},
     data_files=[
         ('share/ament_index/resource_index/packages', [f'resource/{PACKAGE}']),
         (f'share/{PACKAGE}', ['package.xml']),

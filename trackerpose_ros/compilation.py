@@ -4,7 +4,8 @@ The modules of :data:`COMPILED_MODULES` (the blocks every trigger runs: head, PS
 controller, the scenario they sample, the offline runner) are compiled to C extensions by
 ``setup.py`` when mypyc is at hand (``pip install -e .`` and ``colcon build`` do it; the
 compiled code is the same source, so nodes and runner stay bit for bit equal). The build
-records a SHA-256 of each source in :data:`MANIFEST`. At import (``trackerpose_ros/__init__``)
+records a SHA-256 of each source as mypyc translated it in :data:`MANIFEST`, once the extensions
+are built (a build that fails leaves the old record). At import (``trackerpose_ros/__init__``)
 :func:`select` keeps the compiled modules only if every source still has its recorded hash;
 otherwise (a source edited after the build, ``TRACKERPOSE_PURE_PYTHON=1``, no build) all of
 them are imported from their sources, so a stale extension never shadows an edit. Compiled
@@ -55,9 +56,9 @@ def source_digests() -> dict[str, str]:
             for module in COMPILED_MODULES}
 
 
-def write_manifest() -> None:
-    """Record the sources being compiled (``setup.py``, at build time)."""
-    MANIFEST.write_text(json.dumps(source_digests(), indent=1, sort_keys=True) + '\n')
+def write_manifest(digests: dict[str, str], path: Path | str = MANIFEST) -> None:
+    """Record the digests of the compiled sources (``setup.py``, once they are built)."""
+    Path(path).write_text(json.dumps(digests, indent=1, sort_keys=True) + '\n')
 
 
 def _has_extension(module: str) -> bool:
