@@ -12,6 +12,7 @@ import pytest
 import yaml
 
 from trackerpose_ros.testing.domain import DomainLease
+from trackerpose_ros.testing.output import rest_of_output
 
 pytestmark = pytest.mark.integration
 
@@ -45,7 +46,7 @@ def run(ros_args: list[str], timeout_s: float = 30.0,
                 if time.monotonic() > deadline:
                     break
             try:
-                rest, _ = process.communicate(timeout=15)
+                rest = rest_of_output(process, timeout_s=15)
             except subprocess.TimeoutExpired:
                 pytest.fail(f'the node did not stop within 15 s of SIGINT:\n{"".join(lines)}')
             lines.append(rest)

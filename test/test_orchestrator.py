@@ -34,6 +34,7 @@ from trackerpose_ros.orchestrator import (
     plan_rig,
 )
 from trackerpose_ros.schema import node_parameters
+from trackerpose_ros.testing.output import rest_of_output
 from trackerpose_ros.wiring import node_role, wire_trigger_clock
 
 FAKE_NODE = textwrap.dedent('''\
@@ -793,7 +794,7 @@ def test_sigint_on_a_lockstep_run_is_no_lockstep_stall(tmp_path, domain):
                 time.sleep(2.0)
                 process.send_signal(signal.SIGINT)
                 break
-        rest, _ = process.communicate(timeout=30)
+        rest = rest_of_output(process, timeout_s=30)
     finally:
         if process.poll() is None:
             process.kill()
