@@ -62,6 +62,8 @@ from trackerpose_ros.wiring import node_role, set_param, wire_tracker_model, wir
 
 BAG_RECORDER = 'bag_recorder'
 TRIGGER_TOPIC = '/rig/trigger'
+# The reason of a run that ended as planned: the trigger clock exited after its duration.
+CLOCK_ENDED = 'trigger_clock reached the end of its duration'
 DISCOVERY_RANGES = ('localhost', 'subnet', 'off', 'system_default')
 _PR_SET_PDEATHSIG = 1
 
@@ -995,7 +997,7 @@ class Rig:
         self._pump.wait_closed(name, 1.0)
         code = proc.returncode
         if name == TRIGGER_CLOCK and code == 0:
-            return RigExit(0, 'trigger_clock reached the end of its duration')
+            return RigExit(0, CLOCK_ENDED)
         policy = child.launch.restart
         if code != 0 and policy.restart == 'on-failure' and child.restarts < policy.restart_limit:
             delay_s = policy.restart_backoff_s * 2 ** child.restarts

@@ -73,6 +73,21 @@ class StampListener:
     def count(self, topic: str) -> int:
         return len(self._series[topic][1])
 
+    def wait_for_stamps(self, last_ns: Mapping[str, int], timeout_s: float) -> bool:
+        """Wait until every topic of ``last_ns`` has delivered a message stamped at or after its
+        value, at most ``timeout_s``; ``True`` if all have. A reliable reader delivers in order:
+        a sample the transport dropped holds back all later ones until the writer's heartbeat
+        has it resent (Fast DDS: every 3 s by default), so the rig must stay up that long for
+        the listener to get what it delivered."""
+        deadline = time.monotonic() + timeout_s
+        while True:
+            if all(stamps and stamps[-1] >= last_ns[topic]
+                   for topic, (stamps, _) in self._series.items() if topic in last_ns):
+                return True
+            if time.monotonic() >= deadline:
+                return False
+            time.sleep(0.02)
+
     def trigger_span_ns(self) -> tuple[int, int] | None:
         """Receive times of the first and last trigger, or ``None`` before two arrived."""
         times = self._series[TRIGGER_TOPIC][1]

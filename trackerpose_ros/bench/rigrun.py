@@ -4,7 +4,8 @@ One run (:func:`run_rig`) plans the config with :func:`~trackerpose_ros.orchestr
 (the bench's listener counts as one more ``/rig/trigger`` subscriber), subscribes a
 :class:`~trackerpose_ros.bench.listener.StampListener` to the rig's topics, starts the rig and
 samples ``/proc`` of every node process (:class:`~trackerpose_ros.bench.procstat.ProcSampler`)
-until the trigger clock reaches its duration. Loss is counted on the stamp grid: a topic of a
+until the trigger clock reaches its duration, then keeps the rig up until the listener has the
+counted samples (:data:`DRAIN_TIMEOUT_S` at most). Loss is counted on the stamp grid: a topic of a
 node at ``rate_hz`` carries the stamps ``t_k`` with ``k % (trigger_rate / rate) == 0``; the last
 :data:`SETTLE_TRIGGERS` triggers are left out (still in flight when the clock stops).
 """
@@ -24,10 +25,16 @@ from trackerpose_ros.bench.stats import Distribution, distribution
 from trackerpose_ros.core.clock import RigTiming, TriggerClock
 from trackerpose_ros.core.params import from_mapping
 from trackerpose_ros.graph import TOPIC_TYPES
-from trackerpose_ros.orchestrator import TRIGGER_TOPIC, Rig, RosSession, plan_rig
+from trackerpose_ros.orchestrator import CLOCK_ENDED, TRIGGER_TOPIC, Rig, RosSession, plan_rig
 
 SETTLE_TRIGGERS = 100
 SAMPLE_PERIOD_S = 0.5
+# How long a rig whose trigger clock has ended stays up for the listener to receive the counted
+# samples [s of wall time]: a sample the transport dropped (the listener's shared-memory queue
+# full while the bench process was busy) is resent at the writer's next heartbeat, every 3 s in
+# Fast DDS (WriterTimes.heartbeat_period, eProsima Fast DDS API reference), and holds back every
+# later sample of its topic until then. Stopping the rig at once counted 350 of 400 lost (CI).
+DRAIN_TIMEOUT_S = 5.0
 # Topic → (publishing node, its rate parameter or None for one message per trigger).
 GRID_TOPICS: dict[str, tuple[str, str | None]] = {
     TRIGGER_TOPIC: ('trigger_clock', None),
@@ -147,6 +154,20 @@ def rig_timing(config: Mapping[str, Any]) -> RigTiming:
                                                            'start_time_s') if k in shared})
 
 
+def last_counted_stamps(topics: Mapping[str, float | None], timing: RigTiming,
+                        duration_s: float) -> dict[str, int]:
+    """Per topic on the stamp grid (rate not ``None``), the stamp of its last counted sample
+    [ns] in a run of ``duration_s``."""
+    clock = TriggerClock(timing)
+    counted = round(duration_s * timing.trigger_rate_hz) - SETTLE_TRIGGERS
+    last = {}
+    for topic, rate in topics.items():
+        if rate is not None and counted > 0:
+            decimation = clock.decimation(rate)
+            last[topic] = clock.stamp_ns((counted - 1) // decimation * decimation)
+    return last
+
+
 def run_rig(config: Mapping[str, Any], run_dir: Path, *, clock: str, duration_s: float,
             compose: Sequence[Sequence[str]] | None = None,
             nodes: Sequence[str] | None = None, exclude: Sequence[str] = (),
@@ -180,6 +201,9 @@ def run_rig(config: Mapping[str, Any], run_dir: Path, *, clock: str, duration_s:
             while (outcome := rig.wait(timeout_s=SAMPLE_PERIOD_S)) is None:
                 sampler.sample(rig.pids())
                 own_cpu.append((time.perf_counter(), time.process_time()))
+            if outcome.reason == CLOCK_ENDED:
+                listener.wait_for_stamps(last_counted_stamps(topics, timing, duration_s),
+                                         DRAIN_TIMEOUT_S)
         finally:
             rig.stop()
         span = listener.trigger_span_ns()
