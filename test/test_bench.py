@@ -67,8 +67,8 @@ def test_a_tiny_bench_run_reports_every_field(ros_domain, tmp_path):
         assert 'robot_motion+imu_publisher+encoder_publisher+environment_sensors' in \
             report['hollow_lockstep'][layout]['cpu_cores']
         # Lockstep loses nothing, with or without the computation.
-        assert all(loss['lost'] in (0, None)
-                   for loss in report['hollow_lockstep'][layout]['topics'].values())
+        topics = report['hollow_lockstep'][layout]['topics']
+        assert all(loss['lost'] in (0, None) for loss in topics.values()), topics
         assert set(report['ratios'][layout]) == {
             'command_p50', 'command_p99', 'centroid_p50', 'centroid_p99',
             'command_p50_vs_hollow', 'cpu_vs_hollow', 'lockstep_rate_vs_hollow'}

@@ -291,3 +291,17 @@ def test_diagnostics_are_current_when_published_warn_while_coasting_and_come_at_
     assert node.returncode == 0
     probe.wait_until(lambda: status_values(probe.latest('/diagnostics')).get('rejected_imu')
                      == '1', timeout_s=5.0, what='the final values on /diagnostics')
+
+
+def test_a_calibration_file_that_does_not_load_stops_the_node_naming_the_parameter(ros_domain,
+                                                                                  tmp_path):
+    """``calibration_file`` is read at start-up: a file that does not load ends the node with
+    exit code 2 and the parameter's name, before it publishes anything."""
+    bad = tmp_path / 'cal.yaml'
+    bad.write_text('sphere: {offset_m: 1.0}\n')  # 1 m: outside the offset's range
+    result = subprocess.run(
+        [sys.executable, '-m', 'trackerpose_ros.nodes.ekf_fusion', '--ros-args', '-p',
+         f'calibration_file:={bad}'], env=child_environment(), capture_output=True, text=True,
+        timeout=60)
+    assert result.returncode == 2, result.stdout + result.stderr
+    assert f'parameter calibration_file: {bad}' in result.stdout + result.stderr

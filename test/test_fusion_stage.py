@@ -426,13 +426,13 @@ def stream():
     return fusion_experiment.record(fusion_experiment.base_config(3), 1.0)
 
 
-def fused_estimates(stream, events):
+def fused_estimates(stream, events, calibration=None):
     """The estimates of ``events`` through a fresh front end with the rig's parameters."""
     node = node_parameters(stream.config, 'ekf_fusion')
     scenario = stream.params.scenario
     recording = Recording()
     stage = FusionStage(FusionFrontEnd(node[EkfParams], scenario.robot, scenario.timing,
-                                       node[FusionOutputParams]), recording)
+                                       node[FusionOutputParams], calibration), recording)
     for topic, stamp_s, value, k in events:
         stage.on_sample(topic, stamp_s, value, stage.index_of(stamp_s) if k is None else k)
     stage.flush()
@@ -482,4 +482,47 @@ def test_after_a_break_each_estimate_carries_the_adm_zero_along_the_line_of_sigh
                            p.tracker_sigma_range_m)
         np.testing.assert_allclose(added[:3, :3], sigma_m ** 2 * np.outer(u, u), rtol=1e-9,
                                    atol=1e-22)
+        assert not added[3:].any() and not added[:, 3:].any()
+
+
+def test_the_fused_position_inherits_a_frame_error_of_the_points_in_full(stream):
+    """Why the calibration's own uncertainty goes into the output covariance whole
+    (fusion_stage docstring): points in a frame turned by 20 µrad and shifted by 5 µm (a frame
+    calibration's error) move the converged fused position by the same δr × p + δt."""
+    turn_rad, shift_m = np.array([0.0, 0.0, 20e-6]), np.array([0.0, 5e-6, 0.0])
+    shifted = [(topic, s, value + np.cross(turn_rad, value) + shift_m, k)
+               if topic == '/tracker/point' else (topic, s, value, k)
+               for topic, s, value, k in stream.events]
+    base, moved = fused_estimates(stream, stream.events), fused_estimates(stream, shifted)
+    for b, m in zip(base[500:], moved[500:], strict=True):
+        expected = np.cross(turn_rad, b.position_m) + shift_m
+        np.testing.assert_allclose(m.position_m - b.position_m, expected,
+                                   atol=0.02 * np.linalg.norm(expected))
+
+
+def test_with_its_calibration_each_estimate_carries_the_calibrations_own_uncertainty(stream):
+    """The calibration the points were compensated with: a reflector offset known to σ_δ adds
+    σ_δ² u uᵀ along the line of sight, a frame translation known to σ_t adds diag(σ_t²), to the
+    position covariance of every estimate (before, the published covariance left them out: a
+    walkthrough measured fused NEES 12 in the calibrated errors run); the filter is untouched."""
+    from trackerpose_ros.core.compensation import (
+        Calibration,
+        CoordinateCalibration,
+        SphereCalibration,
+    )
+
+    sphere_sigma_m, translation_sigma_m = 4e-6, np.array([3e-6, 1e-6, 2e-6])
+    calibration = Calibration(
+        sphere=SphereCalibration(offset_m=20e-6, uncertainty_m=sphere_sigma_m),
+        coordinates=CoordinateCalibration(sigma=(0.0, 0.0, 0.0, 0.0, *translation_sigma_m)))
+    base = fused_estimates(stream, stream.events)
+    calibrated = fused_estimates(stream, stream.events, calibration)
+    assert len(base) == len(calibrated) == 1000
+    for b, c in zip(base, calibrated, strict=True):
+        np.testing.assert_array_equal(c.position_m, b.position_m)
+        u = b.position_m / np.linalg.norm(b.position_m)
+        added = c.pose_covariance - b.pose_covariance
+        np.testing.assert_allclose(
+            added[:3, :3], sphere_sigma_m ** 2 * np.outer(u, u) + np.diag(translation_sigma_m ** 2),
+            rtol=1e-9, atol=1e-24)
         assert not added[3:].any() and not added[:, 3:].any()

@@ -839,6 +839,30 @@ def test_the_rig_gives_the_compensator_and_the_filter_the_heads_distance_meter(t
             fusion.tracker_adm_accuracy_per_m) == ('adm', 2e-5, 1e-6)
 
 
+def test_the_rig_gives_the_filter_the_compensators_calibration_file(tmp_path):
+    """The fusion filter considers the calibration the points it fuses were compensated with
+    (its own uncertainty in the published covariance): the rig copies the compensator's file
+    unless the config sets the filter's, also to ''."""
+    from trackerpose_ros.calibration.files import save_calibration
+    from trackerpose_ros.core.compensation import Calibration, SphereCalibration
+    from trackerpose_ros.sim.fusion_stage import FusionCalibrationParams
+
+    path = save_calibration(tmp_path / 'cal.yaml', Calibration(
+        sphere=SphereCalibration(offset_m=2e-5, uncertainty_m=3e-6)))
+
+    def planned(*sets):
+        config = cfg.apply_set(cfg.load_rig_config(cfg.default_config_path()),
+                               [f'environment_compensator.calibration_file={path}', *sets])
+        plan = plan_rig(config, tmp_path / f'run{len(sets)}')
+        written = cfg.read_yaml_file(plan.params_file, 'params')
+        params = {name.removeprefix('/') if name != '/**' else name: section
+                  for name, section in written.items()}
+        return node_parameters(params, 'ekf_fusion')[FusionCalibrationParams].calibration_file
+
+    assert planned() == str(path)
+    assert planned("ekf_fusion.calibration_file=''") == ''
+
+
 @pytest.mark.parametrize('script, reason', [
     ('#!/usr/bin/env python3\n', 'Permission denied (chmod +x it, or give the interpreter'),
     (None, 'No such file or directory')])

@@ -305,3 +305,27 @@ def test_the_calibrations_own_uncertainty_matches_the_spread_of_perturbed_calibr
     # (±3 % on the diagonal for 2000 draws).
     w = np.linalg.inv(np.linalg.cholesky(added))
     np.testing.assert_allclose(w @ sample @ w.T, np.eye(3), atol=0.12)
+
+
+def test_the_calibration_covariance_is_what_the_calibration_adds_to_a_points_covariance():
+    """``calibration_covariance`` at the compensated point (what the fusion filter considers)
+    equals what the compensator's own propagation adds for the calibration's σ, with the
+    elevation offset, the frame's rotation and translation and the reflector offset at once."""
+    from trackerpose_ros.core.compensation import SphereCalibration, calibration_covariance
+
+    uncertainty = PointUncertaintyParams(temperature_sigma_c=0.0, pressure_sigma_pa=0.0,
+                                         humidity_sigma=0.0)
+    frame = dict(elevation_bias_rad=4e-3, rotation_vector_rad=(0.02, -0.03, 0.05),
+                 translation_m=(0.01, 0.0, 0.002))
+    sigma = (30e-6, 50e-6, 40e-6, 60e-6, 20e-6, 10e-6, 30e-6)
+    calibration = Calibration(sphere=SphereCalibration(offset_m=30e-6, uncertainty_m=10e-6),
+                              coordinates=CoordinateCalibration(**frame, sigma=sigma))
+    exact = Calibration(sphere=SphereCalibration(offset_m=30e-6),
+                        coordinates=CoordinateCalibration(**frame))
+    for raw in ((7.0, -0.4, 0.5), (2.5, 1.2, -0.2), (11.0, 3.0, 0.05)):
+        compensator = air_compensator(uncertainty, calibration)
+        added = compensator.covariance(*raw) - air_compensator(uncertainty, exact).covariance(*raw)
+        point = compensator.compensate(0.0, *raw)
+        np.testing.assert_allclose(calibration_covariance(calibration, point), added,
+                                   rtol=1e-7, atol=1e-9 * np.abs(added).max())
+    assert not calibration_covariance(Calibration(), np.array([3.0, 1.0, 0.5])).any()

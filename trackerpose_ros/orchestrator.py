@@ -20,8 +20,9 @@ Life of a run:
 
 Children inherit the caller's environment; ``ROS_AUTOMATIC_DISCOVERY_RANGE`` defaults to
 ``LOCALHOST`` when unset (the rig must not put motor commands on a lab network by accident), and
-without a Fast DDS profile file of the user's, the rig's (:data:`DDS_PROFILE`, faster
-discovery) is used; the orchestrator sets both in its own environment too.
+without a Fast DDS profile file of the user's, the rig's (:data:`DDS_PROFILE`: faster
+discovery, and reliable writers that hear of lost samples within 0.1 s) is used; the
+orchestrator sets both in its own environment too.
 Every line a child prints is echoed as ``[node] line`` and written to ``RUN_DIR/logs/NODE.log``.
 """
 
@@ -58,7 +59,13 @@ from trackerpose_ros.core.params import from_mapping, param, validate
 from trackerpose_ros.graph import NODE_NAMES, TRIGGER_CLOCK
 from trackerpose_ros.rig_health import EXIT_LOCKSTEP_TIMEOUTS, HealthListener
 from trackerpose_ros.text_table import text_table
-from trackerpose_ros.wiring import node_role, set_param, wire_tracker_model, wire_trigger_clock
+from trackerpose_ros.wiring import (
+    node_role,
+    set_param,
+    wire_calibration,
+    wire_tracker_model,
+    wire_trigger_clock,
+)
 
 BAG_RECORDER = 'bag_recorder'
 TRIGGER_TOPIC = '/rig/trigger'
@@ -296,7 +303,7 @@ def plan_rig(config: Mapping[str, Any], run_dir: str | Path, *,
         # As a "command:" in its section: the wiring then leaves the replaced node's
         # parameters alone (they are the user's, not checked against our node's).
         config = cfg.deep_merge(config, {name: {'command': command}})
-    config = wire_tracker_model(config)
+    config = wire_calibration(wire_tracker_model(config))
     if record_dir is not None and nodes is not None:
         nodes = [*nodes, BAG_RECORDER]
     local = select_nodes(config, nodes, exclude, remote)
@@ -362,7 +369,15 @@ def _check_record_dir(record_dir: str | Path | None) -> None:
 # announcements of a new process were often missed: a node took 0-4 s to appear in the graph, and
 # the trigger clock as long to see its subscribers. Re-announcing every 0.5 s cut the trigger
 # clock's wait from 3.8 s to 1.6 s (6 runs each of a 5-node stand-in rig), for a few datagrams
-# a second per process. Used only when the user has no Fast DDS profile file of their own.
+# a second per process.
+# A reliable writer sends a heartbeat every 3 s by default (WriterTimes.heartbeat_period,
+# Fast DDS API reference), and a reader acknowledges, and asks for a sample it missed, only in
+# answer to one: across processes a writer learnt that 100 samples had arrived 2.6 s after
+# sending them (wait_for_all_acked, 5 trials), and a sample the transport dropped held back
+# every later one of its topic until then (a bench listener lost 357 of 400 samples of a fast
+# lockstep run that way: the rig had stopped before the repair; a lockstep rig waits as long).
+# Every 0.1 s: acknowledged after 0.10 s (5 of 5). Used only when the user has no Fast DDS
+# profile file of their own.
 DDS_PROFILE_VARIABLES = ('FASTRTPS_DEFAULT_PROFILES_FILE', 'FASTDDS_DEFAULT_PROFILES_FILE')
 DDS_PROFILE = """<?xml version="1.0" encoding="UTF-8" ?>
 <dds xmlns="http://www.eprosima.com">
@@ -376,6 +391,11 @@ DDS_PROFILE = """<?xml version="1.0" encoding="UTF-8" ?>
         </builtin>
       </rtps>
     </participant>
+    <data_writer profile_name="trackerpose_writer" is_default_profile="true">
+      <times>
+        <heartbeatPeriod><sec>0</sec><nanosec>100000000</nanosec></heartbeatPeriod>
+      </times>
+    </data_writer>
   </profiles>
 </dds>
 """

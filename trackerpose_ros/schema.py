@@ -39,7 +39,7 @@ from trackerpose_ros.core.trajectory import TrajectoryParams
 from trackerpose_ros.core.transport import LinkParams
 from trackerpose_ros.core.visibility import VisibilityParams
 from trackerpose_ros.core.warmup import WarmupParams
-from trackerpose_ros.sim.fusion_stage import FusionOutputParams
+from trackerpose_ros.sim.fusion_stage import FusionCalibrationParams, FusionOutputParams
 
 SHARED = '/**'
 COMPENSATOR = 'environment_compensator'
@@ -64,7 +64,7 @@ NODE_GROUPS: dict[str, tuple[Group, ...]] = {
     'environment_sensors': (('', EnvironmentSensorParams), ('', LinkParams)),
     'environment_compensator': (('', CompensatorParams),
                                 ('uncertainty.', PointUncertaintyParams)),
-    'ekf_fusion': (('', EkfParams), ('', FusionOutputParams)),
+    'ekf_fusion': (('', EkfParams), ('', FusionOutputParams), ('', FusionCalibrationParams)),
     'mirror_controller': (('', MirrorControlParams), ('pid.', PidParams), ('lqr.', LqrParams),
                           ('fuzzy.', FuzzyParams), ('model.', TrackerHeadParams)),
 }

@@ -247,6 +247,7 @@ def environment_reading_lag_s(config: Mapping[str, Any]) -> float:
 
 # What the compensator and the fusion filter assume about the tracker's distance meter, and the
 # tracker_head parameter each one mirrors (core.point_uncertainty.DistanceZero).
+COMPENSATOR, FUSION = 'environment_compensator', 'ekf_fusion'
 TRACKER_MODEL = (
     ('environment_compensator', 'uncertainty.distance_mode', 'distance.mode'),
     ('environment_compensator', 'uncertainty.adm_accuracy_constant_m',
@@ -271,3 +272,18 @@ def wire_tracker_model(config: Mapping[str, Any]) -> dict[str, Any]:
                 and not has_param(out, node, name):
             out = set_param(out, node, name, cfg.get_param(out, 'tracker_head', head_name))
     return out
+
+
+def wire_calibration(config: Mapping[str, Any]) -> dict[str, Any]:
+    """The fusion filter's ``calibration_file`` from the compensator's, where the config does
+    not set it: the filter considers the calibration's own uncertainty in its published
+    covariance (``sim.fusion_stage``), and the file it must consider is the one the points it
+    fuses were compensated with. A value the config sets is kept (also ``''``)."""
+    out = cfg.deep_merge({}, config)
+    if not _emulated(out, COMPENSATOR) or FUSION not in out \
+            or not has_param(out, COMPENSATOR, 'calibration_file') \
+            or has_param(out, FUSION, 'calibration_file'):
+        return out
+    return set_param(out, FUSION, 'calibration_file',
+                     cfg.get_param(out, COMPENSATOR, 'calibration_file'))
+

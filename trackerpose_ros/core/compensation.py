@@ -57,7 +57,7 @@ from trackerpose_ros.core.refractive_index import (
     edlen_index,
 )
 from trackerpose_ros.core.regression_index import relative_bias, term_count
-from trackerpose_ros.core.spherical import point_covariance, spherical_to_cartesian
+from trackerpose_ros.core.spherical import beam_basis, point_covariance, spherical_to_cartesian
 
 # CONTRACT.md: n0 is Ciddor at 20 °C, 101 325 Pa, 50 % RH; used until the first readings arrive.
 NOMINAL_CONDITIONS = {'temperature': 20.0, 'pressure': 101325.0, 'humidity': 0.5,
@@ -258,6 +258,34 @@ class Calibration:
     coordinates: CoordinateCalibration | None = None
     illumination: IlluminationCalibration | None = None
     vibration: VibrationCalibration | None = None
+
+
+def calibration_covariance(calibration: Calibration, point_m: np.ndarray) -> np.ndarray:
+    """Covariance (3, 3) [m²] in ``tracker`` that the calibrations' own uncertainty gives a
+    compensated point at ``point_m`` (``core.point_uncertainty``, "The calibrations' own
+    uncertainty"): the reflector offset's ``σ_δ²`` along the beam, the elevation offset's
+    ``(L σ_b)²`` along increasing elevation (both in the instrument frame, then rotated into
+    ``tracker``), and the frame's rotation and translation (:func:`frame_covariance`). The same
+    first-order terms :meth:`EnvironmentCompensator.covariance` adds to a point's; constant over
+    a run, so a filter fusing the points inherits them in full (``sim.fusion_stage``)."""
+    c = calibration
+    point = np.asarray(point_m, dtype=float)
+    rotation = matrix_from_rotvec(c.coordinates.rotation_vector_rad) if c.coordinates \
+        else np.eye(3)
+    rotated = point - np.asarray(c.coordinates.translation_m) if c.coordinates else point
+    length = float(np.linalg.norm(rotated))
+    covariance = np.zeros((3, 3))
+    if length == 0.0 or not math.isfinite(length):
+        return covariance
+    s = rotation.T @ rotated
+    beam, _, up = beam_basis(math.atan2(s[1], s[0]), math.asin(max(-1.0, min(1.0, s[2] / length))))
+    if c.sphere is not None:
+        covariance += c.sphere.uncertainty_m ** 2 * np.outer(beam, beam)
+    if c.coordinates is not None:
+        covariance += (length * c.coordinates.sigma[0]) ** 2 * np.outer(up, up)
+        covariance = rotation @ covariance @ rotation.T + frame_covariance(
+            rotated, c.coordinates.sigma[1:4], c.coordinates.sigma[4:7])
+    return covariance
 
 
 # The sections of a calibration file, by name.

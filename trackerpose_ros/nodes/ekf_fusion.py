@@ -30,6 +30,7 @@ from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 from sensor_msgs.msg import Imu, JointState
 
+from trackerpose_ros.calibration.files import load_calibration
 from trackerpose_ros.core.clock import RigTiming, TriggerClock
 from trackerpose_ros.core.ekf import EkfParams
 from trackerpose_ros.core.fusion_history import SENSORS
@@ -51,6 +52,7 @@ from trackerpose_ros.nodes.qos import STREAM_QOS
 from trackerpose_ros.nodes.runner import main_for
 from trackerpose_ros.nodes.sampling import TriggerInput
 from trackerpose_ros.sim.fusion_stage import (
+    FusionCalibrationParams,
     FusionFrontEnd,
     FusionOutputParams,
     derived_conflicts,
@@ -67,6 +69,11 @@ class EkfFusionNode(Node):
         robot = declare_dataclass(self, RobotParams, 'robot.')
         params = declare_dataclass(self, EkfParams)
         output = declare_dataclass(self, FusionOutputParams)
+        calibration_file = declare_dataclass(self, FusionCalibrationParams).calibration_file
+        try:
+            calibration = load_calibration(calibration_file) if calibration_file else None
+        except ValueError as exc:
+            raise ParameterError(f'parameter calibration_file: {exc}') from None
         conflicts = derived_conflicts(params, fusion_params(params, robot, timing))
         if conflicts:
             raise ParameterError(f'parameter {conflicts[0]}: it follows from robot.* and '
@@ -74,7 +81,7 @@ class EkfFusionNode(Node):
         self._startup_only = {n for n, _ in self.get_parameters_by_prefix('').items()
                               if n != 'use_sim_time'}
         self.add_on_set_parameters_callback(self._on_set)
-        self.front = FusionFrontEnd(params, robot, timing, output)
+        self.front = FusionFrontEnd(params, robot, timing, output, calibration)
         self.clock = TriggerClock(timing)
         self.cpu_s = {'sum': 0.0, 'max': 0.0, 'calls': 0}
         self.diagnostics = Diagnostics(self, 'ekf_fusion', refresh=self._report)
@@ -91,7 +98,8 @@ class EkfFusionNode(Node):
             f'sync_mode {p.sync_mode}, history {p.history_s:g} s, output delay '
             f'{output.output_delay_s:g} s, gate {p.gate_probability:g}, lever arm '
             f'{[round(v, 6) for v in p.lever_arm_m]} m, IMU {p.imu_rate_hz:g} Hz, encoders '
-            f'{p.encoder_rate_hz:g} Hz, output {p.output_rate_hz:g} Hz')
+            f'{p.encoder_rate_hz:g} Hz, output {p.output_rate_hz:g} Hz, calibration '
+            f'{calibration_file or "none"}')
 
     def _on_set(self, parameters: list) -> SetParametersResult:
         mine = [p.name for p in parameters if p.name in self._startup_only]

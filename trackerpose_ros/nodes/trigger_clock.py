@@ -39,12 +39,12 @@ from trackerpose_ros.nodes.runner import main_for
 # arrival is taken as never coming (its inputs were in flight when the run ended).
 DRAIN_SETTLE_S = 1.0
 # How long the end of a run waits for the last triggers' acknowledgements before the trigger
-# publisher goes [s of wall time]. Across processes these Fast DDS wheels acknowledge only
-# on the writer's next heartbeat: measured, wait_for_all_acked ran out 0.86-1.0 s of a 1 s
-# timeout after every run, so the wait is in effect a sleep. It must stay well below the
-# consumers' stall watchdog (nodes.sampling.TRIGGER_TIMEOUT_S): when it was 1 s, the two raced
-# and a consumer now and then called the end of a run a stall. The samples were sent already; the
-# acknowledgement only guards a retransmission, which localhost rarely needs.
+# publisher goes [s of wall time]: a trigger the transport dropped is resent until then. Readers
+# acknowledge on the writer's heartbeat, every 0.1 s with the rig's Fast DDS profile
+# (orchestrator.DDS_PROFILE; 3 s without it, when this wait is in effect a sleep and a reader that
+# missed one of the last triggers misses it for good). It must stay well below the consumers'
+# stall watchdog (nodes.sampling.TRIGGER_TIMEOUT_S): when it was 1 s, the two raced and a
+# consumer now and then called the end of a run a stall.
 END_OF_RUN_ACK_S = 0.25
 
 

@@ -43,7 +43,10 @@ next setting (``core.point_uncertainty.DistanceZero``, followed through the dist
 (nothing else it fuses sees the range to µm) and the fused position follows the points, so it
 inherits the offset in full: every estimate handed out carries ``σ₀² u uᵀ`` in its position
 covariance, ``u`` the line of sight (a Schmidt "consider" term; the filter's own covariance
-and gate are left as they are).
+and gate are left as they are). *The calibration's own uncertainty* (the reflector offset, the
+elevation offset, the frame: ``core.compensation.calibration_covariance``) is the same kind of
+error, constant over the run and common to every point, and is considered the same way when the
+front end is given the calibration the points were compensated with.
 
 The numbers the filter needs from the rig come from the rig's own parameters
 (:func:`fusion_params`): the lever arm and the IMU mounting from ``RobotParams``, the output grid
@@ -64,6 +67,7 @@ from typing import Any
 import numpy as np
 
 from trackerpose_ros.core.clock import NS_PER_S, RigTiming, TriggerClock
+from trackerpose_ros.core.compensation import Calibration, calibration_covariance
 from trackerpose_ros.core.distance_modes import DistancePhase
 from trackerpose_ros.core.ekf import (
     EkfParams,
@@ -105,6 +109,20 @@ class FusionOutputParams:
         False, 'until the IMU and the encoders have each delivered once, hold the estimates '
         'instead of answering with placeholders, and give a placeholder only once every '
         'sensor has delivered up to its instant')
+
+    def __post_init__(self) -> None:
+        validate(self)
+
+
+@dataclass(frozen=True)
+class FusionCalibrationParams:
+    """The calibration of the points ``ekf_fusion`` fuses."""
+
+    # trackerpose rig copies environment_compensator.calibration_file (wiring.wire_calibration).
+    calibration_file: str = param(
+        '', 'calibration YAML the fused points were compensated with (the '
+        "environment_compensator's): its own uncertainty is added to the published position "
+        'covariance (empty: none)', read_only=True)
 
     def __post_init__(self) -> None:
         validate(self)
@@ -180,13 +198,19 @@ class FusionFrontEnd:
         Trigger grid.
     output : FusionOutputParams
         Output delay.
+    calibration : Calibration, optional
+        The calibration the fused points were compensated with: its own uncertainty is added to
+        every estimate's position covariance (module docstring).
 
     Every method returns the estimates to publish now, in stamp order, each instant once.
     """
 
     def __init__(self, params: EkfParams, robot: RobotParams, timing: RigTiming,
-                 output: FusionOutputParams = FusionOutputParams()) -> None:
+                 output: FusionOutputParams = FusionOutputParams(),
+                 calibration: Calibration | None = None) -> None:
         self.params = fusion_params(params, robot, timing)
+        self.calibration = calibration if calibration is not None \
+            and (calibration.sphere is not None or calibration.coordinates is not None) else None
         self.clock = TriggerClock(timing)
         self.ekf = ErrorStateEkf(self.params, nominal_fk(robot))
         self.history = FusionHistory(self.ekf, self.clock.t0_ns)
@@ -301,20 +325,23 @@ class FusionFrontEnd:
                 continue
             self.published_ns = estimate.stamp_ns
             out.append(estimate)
-        return [self._with_zero(estimate) for estimate in out]
+        return [self._with_consider(estimate) for estimate in out]
 
-    def _with_zero(self, estimate: SmrEstimate) -> SmrEstimate:
-        """``estimate`` with the distance zero's variance along the line of sight added to its
-        position covariance (module docstring)."""
-        if self.zero.exact:
+    def _with_consider(self, estimate: SmrEstimate) -> SmrEstimate:
+        """``estimate`` with the distance zero's variance along the line of sight and the
+        calibration's covariance added to its position covariance (module docstring)."""
+        if self.zero.exact and self.calibration is None:
             return estimate  # the usual case, at every estimate: no work
         distance_m = float(np.linalg.norm(estimate.position_m))
         if not math.isfinite(distance_m) or distance_m == 0.0:
             return estimate
-        sigma_m = self.zero.sigma_m(distance_m)
-        u = estimate.position_m / distance_m
         pose = estimate.pose_covariance.copy()
-        pose[:3, :3] += sigma_m * sigma_m * np.outer(u, u)
+        if not self.zero.exact:
+            sigma_m = self.zero.sigma_m(distance_m)
+            u = estimate.position_m / distance_m
+            pose[:3, :3] += sigma_m * sigma_m * np.outer(u, u)
+        if self.calibration is not None:
+            pose[:3, :3] += calibration_covariance(self.calibration, estimate.position_m)
         return dataclasses.replace(estimate, pose_covariance=pose)
 
     def _keep(self, samples: deque[tuple[int, np.ndarray]], stamp_ns: int,
@@ -353,7 +380,7 @@ class FusionFrontEnd:
         while self._due and self._placeholder_due(self._due[0]):
             due = self._due.popleft()
             if self._unpublished(due):
-                out.append(self._with_zero(self._placeholder(due)))
+                out.append(self._with_consider(self._placeholder(due)))
         return out
 
     def _placeholder_due(self, due_ns: int) -> bool:
