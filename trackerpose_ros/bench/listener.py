@@ -77,8 +77,8 @@ class StampListener:
         """Wait until every topic of ``last_ns`` has delivered a message stamped at or after its
         value, at most ``timeout_s``; ``True`` if all have. A reliable reader delivers in order:
         a sample the transport dropped holds back all later ones until the writer's heartbeat
-        has it resent (Fast DDS: every 3 s by default), so the rig must stay up that long for
-        the listener to get what it delivered."""
+        has it resent (0.1 s with the rig's Fast DDS profile, 3 s by default), so the rig must
+        stay up that long for the listener to get what it delivered."""
         deadline = time.monotonic() + timeout_s
         while True:
             if all(stamps and stamps[-1] >= last_ns[topic]

@@ -31,9 +31,10 @@ SETTLE_TRIGGERS = 100
 SAMPLE_PERIOD_S = 0.5
 # How long a rig whose trigger clock has ended stays up for the listener to receive the counted
 # samples [s of wall time]: a sample the transport dropped (the listener's shared-memory queue
-# full while the bench process was busy) is resent at the writer's next heartbeat, every 3 s in
-# Fast DDS (WriterTimes.heartbeat_period, eProsima Fast DDS API reference), and holds back every
-# later sample of its topic until then. Stopping the rig at once counted 350 of 400 lost (CI).
+# full while the bench process was busy) is resent at the writer's next heartbeat and holds back
+# every later sample of its topic until then: every 0.1 s with the rig's Fast DDS profile, 3 s
+# with Fast DDS's default (WriterTimes.heartbeat_period, eProsima Fast DDS API reference), which a
+# profile of the user's may keep. Stopping the rig at once counted 350 of 400 lost (CI).
 DRAIN_TIMEOUT_S = 5.0
 # Topic → (publishing node, its rate parameter or None for one message per trigger).
 GRID_TOPICS: dict[str, tuple[str, str | None]] = {
