@@ -655,6 +655,17 @@ def test_cli_names_the_file_or_set_item_that_gave_a_bad_value(tmp_path):
     assert "--set 'mirror_controller.controller=pdi': mirror_controller" in from_set.stderr
 
 
+def test_a_configuration_error_leaves_no_run_directory_behind(tmp_path):
+    """Without --run-dir the rig makes one in TMPDIR; a run refused for its configuration
+    removed nothing, and each typo left an empty trackerpose_rig_* folder."""
+    result = subprocess.run([sys.executable, '-m', 'trackerpose_ros.cli', 'rig', '--set',
+                             'mirror_controller.controller=pdi'], capture_output=True, text=True,
+                            timeout=60, env=dict(os.environ, TMPDIR=str(tmp_path)))
+    assert result.returncode == 2, result.stderr
+    assert "--set 'mirror_controller.controller=pdi'" in result.stderr
+    assert not list(tmp_path.glob('trackerpose_rig_*'))
+
+
 def test_cli_dry_run_prints_the_commands_and_the_network_settings(tmp_path):
     path = write_config(tmp_path / 'rig.yaml', {'fpga_centroid': {'ros__parameters': {}}})
     result = subprocess.run([sys.executable, '-m', 'trackerpose_ros.cli', 'rig', '--config',

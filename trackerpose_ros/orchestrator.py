@@ -1198,23 +1198,23 @@ def run(args: argparse.Namespace) -> int:
     """``trackerpose rig``: 0 when the trigger clock reached its duration, 1 on a node failure,
     2 on a configuration error, 3 when a lockstep run finished but timed out waiting for
     outputs, 128 + signal number when stopped by SIGINT/SIGTERM."""
+    run_dir = args.run_dir or Path(tempfile.mkdtemp(prefix='trackerpose_rig_'))
     try:
         seed = [] if args.seed is None else [f'all.seed={args.seed}']
         sets = [*args.sets, *seed]
         config = build_config(args.config, args.scenario, sets)
         _network_environment(args)
-        run_dir = args.run_dir or Path(tempfile.mkdtemp(prefix='trackerpose_rig_'))
         plan = plan_rig(config, run_dir, nodes=args.nodes, exclude=args.exclude,
                         remote=args.remote, commands=dict(args.replace), clock=args.clock,
                         duration_s=args.duration, record_dir=args.record,
                         extra_trigger_subscribers=int(args.summary),
                         compose=compose_option(args.compose), pace=args.pace)
-    except cfg.ParameterError as exc:
-        print(f'trackerpose rig: error: {cfg.locate(exc, args.config, args.scenario, sets)}',
-              file=sys.stderr)
-        return 2
-    except (ValueError, FileNotFoundError) as exc:
-        print(f'trackerpose rig: error: {exc}', file=sys.stderr)
+    except (cfg.ParameterError, ValueError, FileNotFoundError) as exc:
+        if args.run_dir is None:
+            shutil.rmtree(run_dir, ignore_errors=True)  # ours, and nothing in it is of use
+        where = cfg.locate(exc, args.config, args.scenario, sets) \
+            if isinstance(exc, cfg.ParameterError) else exc
+        print(f'trackerpose rig: error: {where}', file=sys.stderr)
         return 2
     if args.dry_run:
         print(f'params file: {plan.params_file}')
