@@ -98,6 +98,26 @@ def test_transport_delay_keeps_the_hardware_stamp_and_the_sample(rig, probe):
             assert msg == reference[stamp], topic
 
 
+def test_joint_states_carry_the_controllers_differenced_rate(rig, probe):
+    """/joint_states velocity: the mean rate of the true joint motion over the sample period
+    before each reading, to within one encoder count per period (core.joint_rate); the first
+    reading has none."""
+    from trackerpose_ros.core.encoder import EncoderParams, lsb_rad
+    from trackerpose_ros.core.trajectory import joint_trajectory
+
+    messages = run_lockstep(rig, probe, {'/joint_states': 150}, 0.6)['/joint_states']
+    trajectory = rig_params(load_rig_config(default_config_path())).scenario.trajectory
+    period_s = 1.0 / EncoderParams().rate_hz
+    bound = lsb_rad(EncoderParams().resolution_bits) / period_s
+    assert list(messages[0].velocity) == []
+    for msg, stamp in zip(messages[1:], stamps_ns(messages[1:]), strict=True):
+        tau_s = GRID.scenario_time_s(GRID.index_of(int(stamp)))
+        q_now, _, _ = joint_trajectory(trajectory, tau_s)
+        q_before, _, _ = joint_trajectory(trajectory, tau_s - period_s)
+        true_mean = (np.asarray(q_now) - np.asarray(q_before)) / period_s
+        assert np.all(np.abs(np.asarray(msg.velocity) - true_mean) <= bound * (1 + 1e-6))
+
+
 def test_unsynchronised_links_stamp_at_publication(rig, probe):
     synced = run_lockstep(rig, probe, {'/imu/data': 250}, 0.5)
     probe.clear()

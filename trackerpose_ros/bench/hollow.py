@@ -111,6 +111,8 @@ def rig_sized(topic: Topic):
     if topic.msgtype == 'sensor_msgs/msg/JointState':
         names = JOINTS.get(topic.name, AXES)
         msg.name, msg.position = list(names), [0.0] * len(names)
+        if topic.name == '/joint_states':
+            msg.velocity = [0.0] * len(names)  # the encoders' differenced rate
     return msg
 
 

@@ -1,4 +1,9 @@
-"""``encoder_publisher``: the robot's joint encoders on ``/joint_states`` (250 Hz default)."""
+"""``encoder_publisher``: the robot's joint encoders on ``/joint_states`` (250 Hz default).
+
+``position``: the quantised joint angles [rad]; ``velocity``: the controller's differenced rate
+[rad/s] (``core.joint_rate``: the backward difference of the last two readings, empty on the
+first reading and after a gap).
+"""
 
 from __future__ import annotations
 
@@ -7,6 +12,7 @@ from sensor_msgs.msg import JointState
 
 from trackerpose_ros.core.devices import EncoderDevice
 from trackerpose_ros.core.encoder import EncoderParams
+from trackerpose_ros.core.joint_rate import DifferencedJointRate
 from trackerpose_ros.nodes.convert import joint_state
 from trackerpose_ros.nodes.diagnostics import Diagnostics
 from trackerpose_ros.nodes.params import declare_dataclass
@@ -24,6 +30,7 @@ class EncoderPublisherNode(Node):
         self.scenario = declare_scenario(self)
         self.params = declare_dataclass(self, EncoderParams)
         self.device = EncoderDevice(self.scenario, self.params)
+        self.rate = DifferencedJointRate(1.0 / self.params.rate_hz)
         self.diagnostics = Diagnostics(self, 'joint_encoders')
         self.publisher = self.create_publisher(JointState, '/joint_states', STREAM_QOS)
         self.msg = JointState()  # refilled per sample
@@ -33,10 +40,14 @@ class EncoderPublisherNode(Node):
                                f'{self.params.resolution_bits}-bit encoders')
 
     def _take(self, k: int, tau_s: float):
-        return self.device.measure(tau_s)
+        q_rad = self.device.measure(tau_s)
+        rate = self.rate.update(tau_s, q_rad)
+        return q_rad, () if rate is None else rate
 
-    def _deliver(self, q_rad, stamp_ns: int) -> None:
-        self.publisher.publish(joint_state(JOINT_NAMES, stamp_ns, position=q_rad, out=self.msg))
+    def _deliver(self, reading, stamp_ns: int) -> None:
+        q_rad, rate_radps = reading
+        self.publisher.publish(joint_state(JOINT_NAMES, stamp_ns, position=q_rad,
+                                           velocity=rate_radps, out=self.msg))
 
 
 main = main_for(EncoderPublisherNode, 'encoder_publisher')
