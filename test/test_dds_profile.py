@@ -1,4 +1,4 @@
-"""The rig's Fast DDS profile (``orchestrator.DDS_PROFILE``) in real processes: a reliable writer
+"""The rig's Fast DDS profile (``middleware.DDS_PROFILE``) in real processes: a reliable writer
 hears within its 0.1 s heartbeat that a reader in another process has its samples (with Fast
 DDS's default 3 s, after 2.6 s: a sample the transport dropped waited as long for its repair)."""
 
@@ -61,3 +61,20 @@ def test_a_reliable_writer_hears_within_a_second_that_another_process_has_its_sa
     finally:
         reader.kill()
         reader.wait()
+
+
+def test_a_process_of_ours_takes_the_rig_defaults_only_where_nothing_is_set():
+    """Every node process (nodes.runner, bag.runner) applies them before rclpy.init: a node
+    started by hand (ros2 run, trackerpose node) is on localhost, as in the rig."""
+    from pathlib import Path
+
+    from trackerpose_ros.middleware import DDS_PROFILE, use_rig_defaults
+
+    env: dict[str, str] = {}
+    use_rig_defaults(env)
+    assert env['ROS_AUTOMATIC_DISCOVERY_RANGE'] == 'LOCALHOST'
+    assert Path(env['FASTRTPS_DEFAULT_PROFILES_FILE']).read_text() == DDS_PROFILE
+    mine = {'ROS_AUTOMATIC_DISCOVERY_RANGE': 'SUBNET', 'FASTDDS_DEFAULT_PROFILES_FILE': '/mine.xml'}
+    use_rig_defaults(mine)
+    assert mine == {'ROS_AUTOMATIC_DISCOVERY_RANGE': 'SUBNET',
+                    'FASTDDS_DEFAULT_PROFILES_FILE': '/mine.xml'}

@@ -45,6 +45,7 @@ from sensor_msgs.msg import (
 
 from trackerpose_ros.config import default_config_path, load_rig_config
 from trackerpose_ros.core.robot_motion import motion_sample
+from trackerpose_ros.middleware import DDS_PROFILE_VARIABLES, dds_profile_path
 from trackerpose_ros.nodes.convert import (
     adc_image,
     imu_msg,
@@ -53,12 +54,7 @@ from trackerpose_ros.nodes.convert import (
     point_stamped,
     time_msg,
 )
-from trackerpose_ros.orchestrator import (
-    DDS_PROFILE_VARIABLES,
-    RosSession,
-    child_environment,
-    dds_profile_path,
-)
+from trackerpose_ros.orchestrator import RosSession, child_environment
 from trackerpose_ros.sim.rig import rig_params
 from trackerpose_ros.testing.domain import DomainLease
 from trackerpose_ros.testing.inject import Injector

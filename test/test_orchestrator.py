@@ -22,10 +22,11 @@ import pytest
 import yaml
 
 from trackerpose_ros import config as cfg
-from trackerpose_ros import orchestrator, wiring
+from trackerpose_ros import wiring
 from trackerpose_ros.core.ekf import EkfParams
 from trackerpose_ros.core.point_uncertainty import PointUncertaintyParams
 from trackerpose_ros.graph import NodeSpec
+from trackerpose_ros.middleware import DDS_PROFILE
 from trackerpose_ros.orchestrator import (
     Rig,
     RigError,
@@ -413,8 +414,13 @@ def test_a_record_folder_or_calibration_file_a_node_would_refuse_is_refused_firs
     with pytest.raises(ValueError, match='parameter environment_compensator.calibration_file: '
                                          'cannot read calibration file .*no.yaml'):
         plan_rig(missing, tmp_path / 'run')
-    # Another host's file is that host's business.
-    plan_rig(missing, tmp_path / 'run', remote=['environment_compensator'])
+    # Another host's file is that host's business; a local filter that would get it is told.
+    plan_rig(missing, tmp_path / 'run', remote=['environment_compensator', 'ekf_fusion'])
+    with pytest.raises(ValueError, match="parameter ekf_fusion.calibration_file: cannot read "
+                                         ".*no.yaml.*--set ekf_fusion.calibration_file=''"):
+        plan_rig(missing, tmp_path / 'run', remote=['environment_compensator'])
+    plan_rig(cfg.apply_set(missing, ["ekf_fusion.calibration_file=''"]), tmp_path / 'run',
+             remote=['environment_compensator'])
 
 
 def test_node_parameters_are_checked_against_the_schema_before_anything_starts(tmp_path):
@@ -427,7 +433,7 @@ def test_node_parameters_are_checked_against_the_schema_before_anything_starts(t
 def test_children_get_the_rig_defaults_only_where_the_caller_set_nothing():
     env = child_environment({})
     assert env['ROS_AUTOMATIC_DISCOVERY_RANGE'] == 'LOCALHOST'
-    assert Path(env['FASTRTPS_DEFAULT_PROFILES_FILE']).read_text() == orchestrator.DDS_PROFILE
+    assert Path(env['FASTRTPS_DEFAULT_PROFILES_FILE']).read_text() == DDS_PROFILE
     env = child_environment({'ROS_AUTOMATIC_DISCOVERY_RANGE': 'SUBNET', 'ROS_DOMAIN_ID': '7',
                              'FASTDDS_DEFAULT_PROFILES_FILE': '/mine.xml'})
     assert env['ROS_AUTOMATIC_DISCOVERY_RANGE'] == 'SUBNET' and env['ROS_DOMAIN_ID'] == '7'

@@ -20,7 +20,7 @@ Life of a run:
 
 Children inherit the caller's environment; ``ROS_AUTOMATIC_DISCOVERY_RANGE`` defaults to
 ``LOCALHOST`` when unset (the rig must not put motor commands on a lab network by accident), and
-without a Fast DDS profile file of the user's, the rig's (:data:`DDS_PROFILE`: faster
+without a Fast DDS profile file of the user's, the rig's (``middleware.DDS_PROFILE``: faster
 discovery, and reliable writers that hear of lost samples within 0.1 s) is used; the
 orchestrator sets both in its own environment too.
 Every line a child prints is echoed as ``[node] line`` and written to ``RUN_DIR/logs/NODE.log``.
@@ -57,6 +57,7 @@ from trackerpose_ros.cdr import header_stamp_ns
 from trackerpose_ros.cli import bounded
 from trackerpose_ros.core.params import from_mapping, param, validate
 from trackerpose_ros.graph import NODE_NAMES, TRIGGER_CLOCK
+from trackerpose_ros.middleware import use_rig_defaults
 from trackerpose_ros.rig_health import EXIT_LOCKSTEP_TIMEOUTS, HealthListener
 from trackerpose_ros.text_table import text_table
 from trackerpose_ros.wiring import (
@@ -365,68 +366,13 @@ def _check_record_dir(record_dir: str | Path | None) -> None:
         raise ValueError(f'--record {record_dir}: already exists; a bag folder must be new')
 
 
-# Fast DDS re-announces a participant every 3 s by default, and on this machine the first
-# announcements of a new process were often missed: a node took 0-4 s to appear in the graph, and
-# the trigger clock as long to see its subscribers. Re-announcing every 0.5 s cut the trigger
-# clock's wait from 3.8 s to 1.6 s (6 runs each of a 5-node stand-in rig), for a few datagrams
-# a second per process.
-# A reliable writer sends a heartbeat every 3 s by default (WriterTimes.heartbeat_period,
-# Fast DDS API reference), and a reader acknowledges, and asks for a sample it missed, only in
-# answer to one: across processes a writer learnt that 100 samples had arrived 2.6 s after
-# sending them (wait_for_all_acked, 5 trials), and a sample the transport dropped held back
-# every later one of its topic until then (a bench listener lost 357 of 400 samples of a fast
-# lockstep run that way: the rig had stopped before the repair; a lockstep rig waits as long).
-# Every 0.1 s: acknowledged after 0.10 s (5 of 5). Used only when the user has no Fast DDS
-# profile file of their own.
-DDS_PROFILE_VARIABLES = ('FASTRTPS_DEFAULT_PROFILES_FILE', 'FASTDDS_DEFAULT_PROFILES_FILE')
-DDS_PROFILE = """<?xml version="1.0" encoding="UTF-8" ?>
-<dds xmlns="http://www.eprosima.com">
-  <profiles>
-    <participant profile_name="trackerpose_rig" is_default_profile="true">
-      <rtps>
-        <builtin>
-          <discovery_config>
-            <leaseAnnouncement><sec>0</sec><nanosec>500000000</nanosec></leaseAnnouncement>
-          </discovery_config>
-        </builtin>
-      </rtps>
-    </participant>
-    <data_writer profile_name="trackerpose_writer" is_default_profile="true">
-      <times>
-        <heartbeatPeriod><sec>0</sec><nanosec>100000000</nanosec></heartbeatPeriod>
-      </times>
-    </data_writer>
-  </profiles>
-</dds>
-"""
-
-
-def dds_profile_path() -> Path:
-    """The rig's Fast DDS profile, written once to ``TMPDIR/trackerpose_ros/fastdds.xml``."""
-    path = Path(tempfile.gettempdir()) / 'trackerpose_ros' / 'fastdds.xml'
-    if not path.is_file() or path.read_text() != DDS_PROFILE:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        partial = path.with_suffix(f'.{os.getpid()}.tmp')
-        partial.write_text(DDS_PROFILE)
-        os.replace(partial, path)
-    return path
-
-
-def use_dds_profile(environ: Any = os.environ) -> None:
-    """Make the rig's Fast DDS profile the default of ``environ`` (this process's environment:
-    Fast DDS reads it once, before the first participant), unless a profile file is set."""
-    if not any(environ.get(v) for v in DDS_PROFILE_VARIABLES):
-        environ['FASTRTPS_DEFAULT_PROFILES_FILE'] = str(dds_profile_path())
-
-
 def child_environment(base: Mapping[str, str] | None = None) -> dict[str, str]:
     """The environment of every node: the caller's, with the rig's defaults where unset
     (localhost discovery, the rig's Fast DDS profile)."""
     env = dict(os.environ if base is None else base)
-    env.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
     env.setdefault('RCUTILS_COLORIZED_OUTPUT', '0')
     env['PYTHONUNBUFFERED'] = '1'
-    use_dds_profile(env)
+    use_rig_defaults(env)
     return env
 
 
@@ -876,8 +822,7 @@ class Rig:
         self.log_dir.mkdir(parents=True, exist_ok=True)
         atexit.register(self.stop)
         try:
-            os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
-            use_dds_profile()
+            use_rig_defaults()
             self._pump = LogPump(self._echo)
             self.say(f'run directory {self.plan.run_dir}; {network_summary()}')
             if self._session is None:

@@ -43,6 +43,7 @@ from trackerpose_ros.sim.fusion_stage import FusionCalibrationParams, FusionOutp
 
 SHARED = '/**'
 COMPENSATOR = 'environment_compensator'
+FUSION = 'ekf_fusion'
 Group = tuple[str, type]
 
 # The /** section: read by every node that evaluates the scenario model.
@@ -227,25 +228,34 @@ def check_sections(config: Mapping[str, Any]) -> None:
 
 
 def check_calibration_file(config: Mapping[str, Any]) -> None:
-    """What ``environment_compensator`` would only find at start-up: its ``calibration_file``
-    must load and hold every section its parameters need (``ValueError`` naming the
-    parameter; a relative path is taken from the current directory, as the node does)."""
-    if COMPENSATOR not in config:
-        return
+    """What ``environment_compensator`` and ``ekf_fusion`` would only find at start-up: their
+    ``calibration_file`` must load, and hold every section the compensator's parameters need
+    (``ValueError`` naming the parameter; a relative path is taken from the current directory,
+    as the nodes do)."""
     from trackerpose_ros.calibration.files import load_calibration
     from trackerpose_ros.core.compensation import Calibration, check_calibration
 
-    params = node_parameters(config, COMPENSATOR)[CompensatorParams]
-    calibration = Calibration()
-    if params.calibration_file:
+    if COMPENSATOR in config:
+        params = node_parameters(config, COMPENSATOR)[CompensatorParams]
+        calibration = Calibration()
+        if params.calibration_file:
+            try:
+                calibration = load_calibration(params.calibration_file)
+            except ValueError as exc:
+                raise ValueError(f'parameter {COMPENSATOR}.calibration_file: {exc}') from None
         try:
-            calibration = load_calibration(params.calibration_file)
+            check_calibration(params, calibration)
         except ValueError as exc:
-            raise ValueError(f'parameter {COMPENSATOR}.calibration_file: {exc}') from None
-    try:
-        check_calibration(params, calibration)
-    except ValueError as exc:
-        raise ValueError(f'parameter {COMPENSATOR}.{exc}') from None
+            raise ValueError(f'parameter {COMPENSATOR}.{exc}') from None
+    if FUSION in config:
+        path = node_parameters(config, FUSION)[FusionCalibrationParams].calibration_file
+        try:
+            if path:
+                load_calibration(path)
+        except ValueError as exc:
+            raise ValueError(f'parameter {FUSION}.calibration_file: {exc} (the rig gives '
+                             f"{FUSION} the compensator's file unless the config sets one; "
+                             f"--set {FUSION}.calibration_file='' runs it without)") from None
 
 
 def config_problems(config: Mapping[str, Any]) -> list[ValueError]:

@@ -22,6 +22,7 @@ from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 
 from trackerpose_ros.bag.errors import BagError
+from trackerpose_ros.middleware import use_rig_defaults
 from trackerpose_ros.nodes.params import ParameterError
 from trackerpose_ros.nodes.runner import EXIT_BAD_PARAMETER
 
@@ -34,6 +35,7 @@ def run_bag_node(factory: Callable[[], Node], name: str, args: list[str] | None 
     stop = threading.Event()
     for signum in (signal.SIGINT, signal.SIGTERM):
         signal.signal(signum, lambda *_: stop.set())
+    use_rig_defaults()  # started by hand: localhost, the rig's DDS profile (if unset)
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     logger = rclpy.logging.get_logger(name)
     node = executor = None

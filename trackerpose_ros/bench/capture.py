@@ -23,7 +23,8 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from trackerpose_ros.cdr import header_stamp_ns
-from trackerpose_ros.orchestrator import RosSession, message_class, use_dds_profile
+from trackerpose_ros.middleware import use_dds_profile
+from trackerpose_ros.orchestrator import RosSession, message_class
 
 READY = 'ready'
 

@@ -13,7 +13,8 @@ from trackerpose_ros import config as cfg
 from trackerpose_ros.bench import report as rep
 from trackerpose_ros.bench.soak import soak_settings
 from trackerpose_ros.bench.suite import FULL, LAYOUTS, OPTIONAL_PARTS, PARTS, QUICK, run_bench
-from trackerpose_ros.orchestrator import build_config, replacement_option, use_dds_profile
+from trackerpose_ros.middleware import use_dds_profile
+from trackerpose_ros.orchestrator import build_config, replacement_option
 from trackerpose_ros.schema import check_config
 
 

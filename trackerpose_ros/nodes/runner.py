@@ -23,6 +23,7 @@ from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 
+from trackerpose_ros.middleware import use_rig_defaults
 from trackerpose_ros.nodes.diagnostics import Diagnostics
 from trackerpose_ros.nodes.overrides import undeclared_overrides
 from trackerpose_ros.nodes.params import ParameterError
@@ -91,6 +92,7 @@ def run_nodes(factories: list[tuple[str, Callable[[], Node]]],
     """
     stop = StopRequest()
     stop.install()
+    use_rig_defaults()  # a node started by hand: localhost, the rig's DDS profile (if unset)
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     nodes: list[Node] = []
     code = 0

@@ -41,7 +41,7 @@ DRAIN_SETTLE_S = 1.0
 # How long the end of a run waits for the last triggers' acknowledgements before the trigger
 # publisher goes [s of wall time]: a trigger the transport dropped is resent until then. Readers
 # acknowledge on the writer's heartbeat, every 0.1 s with the rig's Fast DDS profile
-# (orchestrator.DDS_PROFILE; 3 s without it, when this wait is in effect a sleep and a reader that
+# (middleware.DDS_PROFILE; 3 s without it, when this wait is in effect a sleep and a reader that
 # missed one of the last triggers misses it for good). It must stay well below the consumers'
 # stall watchdog (nodes.sampling.TRIGGER_TIMEOUT_S): when it was 1 s, the two raced and a
 # consumer now and then called the end of a run a stall.

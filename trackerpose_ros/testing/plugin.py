@@ -22,7 +22,8 @@ import os
 
 import pytest
 
-from trackerpose_ros.orchestrator import DDS_PROFILE_VARIABLES, RosSession, dds_profile_path
+from trackerpose_ros.middleware import DDS_PROFILE_VARIABLES, dds_profile_path
+from trackerpose_ros.orchestrator import RosSession
 from trackerpose_ros.testing.domain import DomainLease, parse_range
 from trackerpose_ros.testing.inject import Injector
 from trackerpose_ros.testing.probe import Probe
