@@ -61,5 +61,7 @@ def save_calibration(path: str | Path, calibration: Calibration) -> Path:
     text = yaml.safe_dump(calibration_to_mapping(calibration), sort_keys=False,
                           default_flow_style=None, width=100)
     path.write_text('# trackerpose calibration (trackerpose calibrate ...); read by the '
-                    'environment_compensator node (parameter calibration_file).\n' + text)
+                    'environment_compensator node (parameter calibration_file), and by '
+                    'ekf_fusion for its uncertainty\n# (trackerpose rig gives it the '
+                    "compensator's file).\n" + text)
     return path
