@@ -472,6 +472,38 @@ def test_lockstep_stalls_and_trouble_counters_on_diagnostics_are_problems(tmp_pa
     assert '/ekf_fusion' not in problems
 
 
+def test_gate_rejections_are_trouble_only_beyond_what_a_consistent_gate_makes(tmp_path):
+    """A 0.9999 gate rejects 0.6 of 6000 consistent innovations on average (walkthrough: one
+    rejection was listed as a problem); P(Poisson(0.6) > 3) ≈ 0.3 %: 4 is not listed, 5 is
+    (99.9 % quantile 4). Without gate_probability (another filter) any rejection is listed."""
+    from scipy.stats import poisson
+
+    from trackerpose_ros.report.checks import expected_gate_rejections_bound
+
+    assert expected_gate_rejections_bound(6000, 0.9999) == 4
+    assert poisson.sf(4, 0.6) < 1e-3 <= poisson.sf(3, 0.6)
+    bag = tmp_path / 'gate'
+    full = _full_messages()
+
+    def fusion(rejected, probability=0.9999):
+        values = {'tracker.fused': 6000 - rejected, 'tracker.gate_rejected': rejected}
+        if probability is not None:
+            values['gate_probability'] = probability
+        return values
+
+    _write(bag, {'/rig/truth/odom': full['/rig/truth/odom'],
+                 '/diagnostics': ('diagnostic_msgs/msg/DiagnosticArray', [
+                     (0, _diagnostic_array(0, _status('/ekf_fusion', 0, 'fusing', fusion(4)))),
+                     (1, _diagnostic_array(1, _status('/ekf_a', 0, 'fusing', fusion(5)))),
+                     (2, _diagnostic_array(2, _status('/ekf_b', 0, 'fusing', fusion(1, None)))),
+                 ])})
+    problems = write_report(bag, tmp_path / 'out').split('## Problems', 1)[1]
+    problems = problems.split('## Topics', 1)[0]
+    assert '/ekf_fusion' not in problems
+    assert '/ekf_a: `tracker.gate_rejected` = 5' in problems
+    assert '/ekf_b: `tracker.gate_rejected` = 1' in problems
+
+
 @pytest.mark.parametrize('key, trouble', [
     ('rejected_tracker_point', True), ('lockstep_timeouts', True), ('trigger_timeouts', True),
     ('future_stamps', True), ('late_commands', True), ('encoders_late', True),

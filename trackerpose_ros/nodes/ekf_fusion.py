@@ -207,6 +207,8 @@ class EkfFusionNode(Node):
             d.set(f'{name}.silent_s', f'{front.silent_s(name):.3f}')
         for key in ('rewinds', 'replayed', 'outputs'):
             d.set(key, getattr(stats, key))
+        # How many gate rejections a consistent filter makes (report.checks).
+        d.set('gate_probability', front.params.gate_probability)
         d.set('placeholders', front.placeholders)
         d.set('superseded', front.superseded)
         d.set('published_stamp_ns', front.published_ns)

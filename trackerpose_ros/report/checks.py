@@ -38,6 +38,22 @@ def is_trouble_counter(key: str) -> bool:
     return TROUBLE_COUNTER.search(key) is not None
 
 
+# A chi-square gate that accepts with probability p rejects a consistent filter's innovations
+# with probability 1 - p: ``ekf_fusion`` reports ``SENSOR.gate_rejected`` with ``SENSOR.fused``
+# and ``gate_probability``, and rejections are trouble only beyond this quantile of the
+# Poisson count a consistent filter gives (without ``gate_probability``: any).
+GATE_QUANTILE = 0.999
+GATE_REJECTED = '.gate_rejected'
+
+
+def expected_gate_rejections_bound(updates: int, gate_probability: float) -> int:
+    """The :data:`GATE_QUANTILE` quantile of the rejections a consistent filter's gate makes in
+    ``updates`` updates (Poisson, mean ``updates · (1 − p)``)."""
+    from scipy.stats import poisson
+
+    return int(poisson.ppf(GATE_QUANTILE, updates * (1.0 - gate_probability)))
+
+
 @dataclass
 class FrameCheck:
     """Messages of one topic in another frame than the contract's."""
@@ -85,6 +101,7 @@ class NodeStatus:
     level: int = OK
     message: str = ''
     counters: dict[str, int] = field(default_factory=dict)
+    gate_probability: float | None = None
     last_warning: tuple[int, str] | None = None  # (level, message)
 
     def add(self, status: Any) -> None:
@@ -93,16 +110,28 @@ class NodeStatus:
         self.level = level[0] if isinstance(level, bytes | bytearray) else int(level)
         self.message = status.message
         self.counters = {}
+        self.gate_probability = None
         for kv in status.values:
             with contextlib.suppress(ValueError):
-                self.counters[kv.key] = int(kv.value)
+                if kv.key == 'gate_probability':
+                    self.gate_probability = float(kv.value)
+                else:
+                    self.counters[kv.key] = int(kv.value)
         if self.level in (WARN, ERROR):
             self.last_warning = (self.level, self.message)
 
     @property
     def trouble(self) -> dict[str, int]:
         return {k: v for k, v in sorted(self.counters.items())
-                if v > 0 and is_trouble_counter(k)}
+                if v > 0 and is_trouble_counter(k) and not self._expected_rejections(k, v)}
+
+    def _expected_rejections(self, key: str, count: int) -> bool:
+        """``key`` counts gate rejections, no more than a consistent filter's gate makes."""
+        if not key.endswith(GATE_REJECTED) or self.gate_probability is None:
+            return False
+        fused = self.counters.get(key.removesuffix(GATE_REJECTED) + '.fused')
+        return fused is not None and count <= expected_gate_rejections_bound(
+            fused + count, self.gate_probability)
 
     def problems(self) -> list[str]:
         lines = []
