@@ -32,6 +32,9 @@ def test_unknown_and_bad_keys_are_named():
         check_config({'tracker_head': {'ros__parameters': {'head': {'warp': 1}}}})
     with pytest.raises(ValueError, match='unknown shared parameter.*robot.colour'):
         check_config({'/**': {'ros__parameters': {'robot': {'colour': 'red'}}}})
+    with pytest.raises(ValueError, match=r'unknown shared parameter\(s\): sed \(did you mean '
+                                         r'seed\?\)'):
+        check_config({'/**': {'ros__parameters': {'sed': 3}}})
     with pytest.raises(ValueError, match='psd_adc_emulator.psd.samples_per_trigger'):
         check_config({'psd_adc_emulator': {'ros__parameters': {'psd': {
             'samples_per_trigger': 0}}}})

@@ -122,6 +122,16 @@ def _build(cls: type, prefix: str, values: Mapping[str, Any], node: str,
     raise ParameterError(f'{section}.{prefix}{combined}', section, [prefix + f for f in fields])
 
 
+def _with_suggestions(unknown: set[str], groups: tuple) -> str:
+    """The ``unknown`` names, each with the closest declared ones of ``groups``."""
+    declared = sorted({prefix + f.name for prefix, cls in groups for f in dataclasses.fields(cls)})
+    named = []
+    for name in sorted(unknown):
+        close = closest_names(name, declared)
+        named.append(f'{name} (did you mean {" or ".join(close)}?)' if close else name)
+    return ', '.join(named)
+
+
 def node_parameters(config: Mapping[str, Any], node: str) -> dict[type, Any]:
     """The validated parameter objects of ``node`` from a rig config (shared + own section).
 
@@ -136,13 +146,8 @@ def node_parameters(config: Mapping[str, Any], node: str) -> dict[type, Any]:
     own_assigned, unknown_own = _split(own, groups, node)
     unknown_own -= ROS_PARAMETERS
     if unknown_own:
-        declared = [prefix + f.name for prefix, cls in groups for f in dataclasses.fields(cls)]
-        named = []
-        for name in sorted(unknown_own):
-            close = closest_names(name, declared)
-            named.append(f'{name} (did you mean {" or ".join(close)}?)' if close else name)
-        raise ParameterError(f'unknown parameter(s) of {node}: {", ".join(named)}', node,
-                             unknown_own)
+        raise ParameterError(f'unknown parameter(s) of {node}: '
+                             f'{_with_suggestions(unknown_own, groups)}', node, unknown_own)
     return {cls: _build(cls, prefix, values, node, own_assigned[prefix, cls])
             for (prefix, cls), values in assigned.items()}
 
@@ -155,8 +160,8 @@ def check_config(config: Mapping[str, Any]) -> None:
     assigned, unknown = _split(shared, all_groups, SHARED)
     unknown -= ROS_PARAMETERS
     if unknown:
-        raise ParameterError(f'unknown shared parameter(s): {", ".join(sorted(unknown))}',
-                             SHARED, unknown)
+        raise ParameterError(f'unknown shared parameter(s): '
+                             f'{_with_suggestions(unknown, all_groups)}', SHARED, unknown)
     for (prefix, cls), values in assigned.items():
         _build(cls, prefix, values, SHARED, ())
     motions: set[tuple[TrajectoryParams, RobotParams]] = set()  # each checked once
