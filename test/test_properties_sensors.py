@@ -17,6 +17,7 @@ from trackerpose_ros.core import (
     encoder,
     environment,
     imu,
+    joint_rate,
     notch,
     psd,
     randomness,
@@ -31,7 +32,7 @@ from trackerpose_ros.core import (
 
 COVERED_MODULES = ('psd', 'centroid', 'imu', 'encoder', 'allan', 'environment',
                    'refractive_index', 'compensation', 'regression_index', 'vibration', 'notch',
-                   'devices')
+                   'devices', 'joint_rate')
 
 HENE_M = refractive_index.HENE_VACUUM_WAVELENGTH_M
 
@@ -209,6 +210,25 @@ def test_encoder_reading_is_the_nearest_count(q, bits):
     np.testing.assert_allclose(counts, np.round(counts), atol=1e-6)
     assert np.all(np.abs(reading - q) <= 0.5 * lsb * (1 + 1e-9))
     np.testing.assert_array_equal(encoder.quantise_angle(reading, bits), reading)
+
+
+@given(vector(6, -3.0, 3.0), vector(6, -3.0, 3.0), vector(6, -5.0, 5.0), st.integers(12, 24),
+       finite(1e-4, 0.02), finite(0.0, 100.0))
+def test_a_differenced_joint_rate_is_the_chord_slope_within_one_count(q0, rate, accel, bits,
+                                                                      period_s, tau_s):
+    """Consecutive quantised readings of any smooth motion: the rate is the true motion's chord
+    slope over the period to within one count per period (core.joint_rate)."""
+    def q(t):
+        return q0 + rate * t + 0.5 * accel * t * t
+
+    differenced = joint_rate.DifferencedJointRate(period_s)
+    assert differenced.update(tau_s, encoder.quantise_angle(q(tau_s), bits)) is None
+    later = tau_s + period_s
+    reported = differenced.update(later, encoder.quantise_angle(q(later), bits))
+    chord = (q(later) - q(tau_s)) / period_s
+    bound = encoder.lsb_rad(bits) / period_s
+    # float rounding of q at |q| ~ 1e4 rad is ~1e-12 rad: far below a count
+    assert np.all(np.abs(reported - chord) <= bound * (1 + 1e-6) + 1e-9 / period_s)
 
 
 @given(finite(-10.0, 10.0), finite(-1.0, 1.0), finite(1e-3, 0.1), st.integers(1, 40))
