@@ -39,7 +39,7 @@ def test_defaults_leave_the_measured_point_and_readings_unchanged():
         assert scenario.instrument_target_m(tau) is scenario.smr_position(tau)
     assert np.all(scenario.errors.encoder_bias_rad == 0.0)
     assert scenario.errors.sphere_deviation_m == 0.0
-    np.testing.assert_array_equal(scenario.errors.ambient_offset_m(2000.0, PsdParams()), [0, 0])
+    assert scenario.errors.ambient_offset_hv(2000.0, PsdParams()) == (0.0, 0.0)
 
 
 def test_sphere_deviation_is_drawn_once_per_trial_from_the_seed():

@@ -308,24 +308,45 @@ def test_the_calibrations_own_uncertainty_matches_the_spread_of_perturbed_calibr
 
 
 def test_the_calibration_covariance_is_what_the_calibration_adds_to_a_points_covariance():
-    """``calibration_covariance`` at the compensated point (what the fusion filter considers)
-    equals what the compensator's own propagation adds for the calibration's σ, with the
-    elevation offset, the frame's rotation and translation and the reflector offset at once."""
-    from trackerpose_ros.core.compensation import SphereCalibration, calibration_covariance
+    """``CalibrationUncertainty`` at the compensated point (what the fusion filter considers),
+    and what the compensator's own propagation adds for the calibration's σ, both equal the
+    first-order terms written out here: the reflector offset along the beam, the elevation
+    offset along increasing elevation (instrument frame, rotated), δr × (p − t) and δt."""
+    from trackerpose_ros.core.compensation import CalibrationUncertainty, SphereCalibration
 
     uncertainty = PointUncertaintyParams(temperature_sigma_c=0.0, pressure_sigma_pa=0.0,
                                          humidity_sigma=0.0)
     frame = dict(elevation_bias_rad=4e-3, rotation_vector_rad=(0.02, -0.03, 0.05),
                  translation_m=(0.01, 0.0, 0.002))
     sigma = (30e-6, 50e-6, 40e-6, 60e-6, 20e-6, 10e-6, 30e-6)
-    calibration = Calibration(sphere=SphereCalibration(offset_m=30e-6, uncertainty_m=10e-6),
+    sphere_sigma_m = 10e-6
+    calibration = Calibration(sphere=SphereCalibration(offset_m=30e-6,
+                                                       uncertainty_m=sphere_sigma_m),
                               coordinates=CoordinateCalibration(**frame, sigma=sigma))
     exact = Calibration(sphere=SphereCalibration(offset_m=30e-6),
                         coordinates=CoordinateCalibration(**frame))
+    rotation = Rotation.from_rotvec(frame['rotation_vector_rad']).as_matrix()
+
+    def written_out(point):
+        rs = point - np.array(frame['translation_m'])
+        s = rotation.T @ rs
+        length = np.linalg.norm(s)
+        az, el = math.atan2(s[1], s[0]), math.asin(s[2] / length)
+        beam = s / length
+        up = np.array([-math.sin(el) * math.cos(az), -math.sin(el) * math.sin(az), math.cos(el)])
+        instrument = sphere_sigma_m ** 2 * np.outer(beam, beam) \
+            + (length * sigma[0]) ** 2 * np.outer(up, up)
+        turn = np.column_stack([np.cross(axis, rs) for axis in np.eye(3)])  # ∂p/∂δr
+        return rotation @ instrument @ rotation.T + turn @ np.diag(np.square(sigma[1:4])) @ turn.T \
+            + np.diag(np.square(sigma[4:7]))
+
     for raw in ((7.0, -0.4, 0.5), (2.5, 1.2, -0.2), (11.0, 3.0, 0.05)):
         compensator = air_compensator(uncertainty, calibration)
         added = compensator.covariance(*raw) - air_compensator(uncertainty, exact).covariance(*raw)
         point = compensator.compensate(0.0, *raw)
-        np.testing.assert_allclose(calibration_covariance(calibration, point), added,
-                                   rtol=1e-7, atol=1e-9 * np.abs(added).max())
-    assert not calibration_covariance(Calibration(), np.array([3.0, 1.0, 0.5])).any()
+        expected = written_out(point)
+        np.testing.assert_allclose(CalibrationUncertainty(calibration).covariance(point),
+                                   expected, rtol=1e-7, atol=1e-9 * np.abs(expected).max())
+        np.testing.assert_allclose(added, expected, rtol=1e-7, atol=1e-9 * np.abs(expected).max())
+    assert not CalibrationUncertainty(Calibration()).active
+    assert not CalibrationUncertainty(Calibration()).covariance(np.array([3.0, 1.0, 0.5])).any()

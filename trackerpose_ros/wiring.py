@@ -23,7 +23,7 @@ from trackerpose_ros.core.environment import EnvironmentSensorParams
 from trackerpose_ros.core.imu import ImuParams
 from trackerpose_ros.core.transport import LinkParams
 from trackerpose_ros.graph import NODE_NAMES, TRIGGER_CLOCK, node_spec
-from trackerpose_ros.schema import node_parameters
+from trackerpose_ros.schema import COMPENSATOR, FUSION, node_parameters
 from trackerpose_ros.sim.fusion_stage import FusionOutputParams
 
 COMMAND_LATENCY = 'command_latency_triggers'
@@ -247,16 +247,24 @@ def environment_reading_lag_s(config: Mapping[str, Any]) -> float:
 
 # What the compensator and the fusion filter assume about the tracker's distance meter, and the
 # tracker_head parameter each one mirrors (core.point_uncertainty.DistanceZero).
-COMPENSATOR, FUSION = 'environment_compensator', 'ekf_fusion'
 TRACKER_MODEL = (
-    ('environment_compensator', 'uncertainty.distance_mode', 'distance.mode'),
-    ('environment_compensator', 'uncertainty.adm_accuracy_constant_m',
-     'distance.adm_accuracy_constant_m'),
-    ('environment_compensator', 'uncertainty.adm_accuracy_per_m', 'distance.adm_accuracy_per_m'),
-    ('ekf_fusion', 'tracker_distance_mode', 'distance.mode'),
-    ('ekf_fusion', 'tracker_adm_accuracy_constant_m', 'distance.adm_accuracy_constant_m'),
-    ('ekf_fusion', 'tracker_adm_accuracy_per_m', 'distance.adm_accuracy_per_m'),
+    (COMPENSATOR, 'uncertainty.distance_mode', 'distance.mode'),
+    (COMPENSATOR, 'uncertainty.adm_accuracy_constant_m', 'distance.adm_accuracy_constant_m'),
+    (COMPENSATOR, 'uncertainty.adm_accuracy_per_m', 'distance.adm_accuracy_per_m'),
+    (FUSION, 'tracker_distance_mode', 'distance.mode'),
+    (FUSION, 'tracker_adm_accuracy_constant_m', 'distance.adm_accuracy_constant_m'),
+    (FUSION, 'tracker_adm_accuracy_per_m', 'distance.adm_accuracy_per_m'),
 )
+
+
+def _follow(config: dict[str, Any], node: str, name: str, source: str,
+            source_name: str) -> dict[str, Any]:
+    """``config`` with ``node.name`` set to ``source.source_name`` where the config sets the
+    latter and not the former (the node is in the config)."""
+    if node in config and has_param(config, source, source_name) \
+            and not has_param(config, node, name):
+        return set_param(config, node, name, cfg.get_param(config, source, source_name))
+    return config
 
 
 def wire_tracker_model(config: Mapping[str, Any]) -> dict[str, Any]:
@@ -268,9 +276,7 @@ def wire_tracker_model(config: Mapping[str, Any]) -> dict[str, Any]:
     if not _emulated(out, 'tracker_head'):
         return out
     for node, name, head_name in TRACKER_MODEL:
-        if node in out and has_param(out, 'tracker_head', head_name) \
-                and not has_param(out, node, name):
-            out = set_param(out, node, name, cfg.get_param(out, 'tracker_head', head_name))
+        out = _follow(out, node, name, 'tracker_head', head_name)
     return out
 
 
@@ -280,10 +286,6 @@ def wire_calibration(config: Mapping[str, Any]) -> dict[str, Any]:
     covariance (``sim.fusion_stage``), and the file it must consider is the one the points it
     fuses were compensated with. A value the config sets is kept (also ``''``)."""
     out = cfg.deep_merge({}, config)
-    if not _emulated(out, COMPENSATOR) or FUSION not in out \
-            or not has_param(out, COMPENSATOR, 'calibration_file') \
-            or has_param(out, FUSION, 'calibration_file'):
+    if not _emulated(out, COMPENSATOR):
         return out
-    return set_param(out, FUSION, 'calibration_file',
-                     cfg.get_param(out, COMPENSATOR, 'calibration_file'))
-
+    return _follow(out, FUSION, 'calibration_file', COMPENSATOR, 'calibration_file')

@@ -260,32 +260,50 @@ class Calibration:
     vibration: VibrationCalibration | None = None
 
 
-def calibration_covariance(calibration: Calibration, point_m: np.ndarray) -> np.ndarray:
-    """Covariance (3, 3) [m²] in ``tracker`` that the calibrations' own uncertainty gives a
-    compensated point at ``point_m`` (``core.point_uncertainty``, "The calibrations' own
-    uncertainty"): the reflector offset's ``σ_δ²`` along the beam, the elevation offset's
-    ``(L σ_b)²`` along increasing elevation (both in the instrument frame, then rotated into
-    ``tracker``), and the frame's rotation and translation (:func:`frame_covariance`). The same
-    first-order terms :meth:`EnvironmentCompensator.covariance` adds to a point's; constant over
-    a run, so a filter fusing the points inherits them in full (``sim.fusion_stage``)."""
-    c = calibration
-    point = np.asarray(point_m, dtype=float)
-    rotation = matrix_from_rotvec(c.coordinates.rotation_vector_rad) if c.coordinates \
-        else np.eye(3)
-    rotated = point - np.asarray(c.coordinates.translation_m) if c.coordinates else point
-    length = float(np.linalg.norm(rotated))
-    covariance = np.zeros((3, 3))
-    if length == 0.0 or not math.isfinite(length):
+class CalibrationUncertainty:
+    """The covariance the calibrations' own uncertainty gives a compensated point
+    (``core.point_uncertainty``, "The calibrations' own uncertainty"): the reflector offset's
+    ``σ_δ²`` along the beam, the elevation offset's ``(L σ_b)²`` along increasing elevation (both
+    in the instrument frame, then rotated into ``tracker``), and the frame's rotation and
+    translation (:func:`frame_covariance`). Constant over a run, so a filter fusing the points
+    inherits it in full (``sim.fusion_stage``); :meth:`EnvironmentCompensator.covariance` adds it
+    to every point's.
+
+    Parameters
+    ----------
+    calibration : Calibration
+        Its ``sphere`` and ``coordinates`` sections are read (the frame is set up once).
+    """
+
+    def __init__(self, calibration: Calibration) -> None:
+        self.sphere_sigma_m = calibration.sphere.uncertainty_m if calibration.sphere else 0.0
+        frame = calibration.coordinates
+        self.frame = frame
+        self.rotation = matrix_from_rotvec(frame.rotation_vector_rad) if frame else np.eye(3)
+        self.translation_m = np.asarray(frame.translation_m) if frame else np.zeros(3)
+
+    @property
+    def active(self) -> bool:
+        """Whether any of its uncertainties is non-zero (else :meth:`covariance` is zero)."""
+        return self.sphere_sigma_m > 0.0 or (self.frame is not None and any(self.frame.sigma))
+
+    def covariance(self, point_m: np.ndarray) -> np.ndarray:
+        """Covariance (3, 3) [m²] in ``tracker`` at the compensated point ``point_m``."""
+        rotated = np.asarray(point_m, dtype=float) - self.translation_m  # R s
+        length = float(np.linalg.norm(rotated))
+        covariance = np.zeros((3, 3))
+        if length == 0.0 or not math.isfinite(length):
+            return covariance
+        s = self.rotation.T @ rotated
+        beam, _, up = beam_basis(math.atan2(s[1], s[0]),
+                                 math.asin(max(-1.0, min(1.0, s[2] / length))))
+        covariance += self.sphere_sigma_m ** 2 * np.outer(beam, beam)
+        if self.frame is not None:
+            sigma = self.frame.sigma
+            covariance += (length * sigma[0]) ** 2 * np.outer(up, up)
+            covariance = self.rotation @ covariance @ self.rotation.T \
+                + frame_covariance(rotated, sigma[1:4], sigma[4:7])
         return covariance
-    s = rotation.T @ rotated
-    beam, _, up = beam_basis(math.atan2(s[1], s[0]), math.asin(max(-1.0, min(1.0, s[2] / length))))
-    if c.sphere is not None:
-        covariance += c.sphere.uncertainty_m ** 2 * np.outer(beam, beam)
-    if c.coordinates is not None:
-        covariance += (length * c.coordinates.sigma[0]) ** 2 * np.outer(up, up)
-        covariance = rotation @ covariance @ rotation.T + frame_covariance(
-            rotated, c.coordinates.sigma[1:4], c.coordinates.sigma[4:7])
-    return covariance
 
 
 # The sections of a calibration file, by name.
@@ -377,6 +395,7 @@ class EnvironmentCompensator:
         self._rotation = (matrix_from_rotvec(c.coordinates.rotation_vector_rad)
                           if c.coordinates else None)
         self._translation = np.asarray(c.coordinates.translation_m) if c.coordinates else None
+        self.calibration_uncertainty = CalibrationUncertainty(c)
         self._notch = None
         if c.vibration is not None and c.vibration.frequencies_hz:
             self._notch = NotchFilter(notch_sos(c.vibration.frequencies_hz, c.vibration.q_factor,
@@ -554,22 +573,18 @@ class EnvironmentCompensator:
                 lambda t, p, h: index_factor(self._params, self.calibration, t, p, h)[0], air)
             deviation = 0.0 if self._read is None else self._read[1] - factor
             self._sigma_factor = factor_sigma(u, gradient, deviation, self._manual_air())
-        c = self.calibration
         length = self.distance_m(distance_m)
         elevation = elevation_rad - self._elevation_bias_rad
-        sigma_el = u.elevation_sigma_rad if c.coordinates is None \
-            else math.hypot(u.elevation_sigma_rad, c.coordinates.sigma[0])
         covariance = point_covariance(length, azimuth_rad, elevation,
                                       distance_sigma_m(u, distance_m, factor, self._sigma_factor,
-                                                       self.zero.sigma_m(distance_m),
-                                                       c.sphere.uncertainty_m if c.sphere
-                                                       else 0.0),
-                                      u.azimuth_sigma_rad, sigma_el)
+                                                       self.zero.sigma_m(distance_m)),
+                                      u.azimuth_sigma_rad, u.elevation_sigma_rad)
         if self._rotation is not None:
             covariance = self._rotation @ covariance @ self._rotation.T
-            rotated = self._rotation @ spherical_to_cartesian(length, azimuth_rad, elevation)
-            covariance = covariance + frame_covariance(rotated, c.coordinates.sigma[1:4],
-                                                       c.coordinates.sigma[4:7])
+        if self.calibration_uncertainty.active:
+            s = spherical_to_cartesian(length, azimuth_rad, elevation)
+            point = s if self._rotation is None else self._rotation @ s + self._translation
+            covariance = covariance + self.calibration_uncertainty.covariance(point)
         return covariance
 
     def _manual_air(self) -> tuple[bool, ...]:

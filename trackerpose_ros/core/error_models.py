@@ -234,12 +234,9 @@ class SystematicErrors:
             p = apparent_target_m(p, self.sphere_deviation_m)
         return p
 
-    def ambient_offset_m(self, illuminance_lx: float, psd: PsdParams) -> np.ndarray:
-        """Lateral offset [m] equivalent to the ambient spot shift (spot / (2 · receiver gain))."""
-        return np.array(self.ambient_offset_hv(illuminance_lx, psd))
-
     def ambient_offset_hv(self, illuminance_lx: float, psd: PsdParams) -> tuple[float, float]:
-        """:meth:`ambient_offset_m` as two floats ``(d_h, d_v)`` [m]."""
+        """Lateral offset ``(d_h, d_v)`` [m] equivalent to the ambient spot shift (spot / (2 ·
+        receiver gain))."""
         if not self._ambient:
             return 0.0, 0.0
         shift_x, shift_y = ambient_spot_shift_m(

@@ -174,13 +174,12 @@ def factor_sigma(params: PointUncertaintyParams, gradient: np.ndarray,
 
 
 def distance_sigma_m(params: PointUncertaintyParams, raw_distance_m: float, factor: float,
-                     sigma_factor: float, zero_sigma_m: float = 0.0,
-                     offset_sigma_m: float = 0.0) -> float:
-    """Standard uncertainty [m] of the compensated distance ``L_raw · f − δ``, the raw distance
-    measured from a zero of standard uncertainty ``zero_sigma_m`` (:class:`DistanceZero`), the
-    reflector offset ``δ`` known to ``offset_sigma_m``."""
+                     sigma_factor: float, zero_sigma_m: float = 0.0) -> float:
+    """Standard uncertainty [m] of the compensated distance ``L_raw · f``, the raw distance
+    measured from a zero of standard uncertainty ``zero_sigma_m`` (:class:`DistanceZero`); the
+    reflector offset's is the calibration's (``core.compensation.CalibrationUncertainty``)."""
     return math.hypot(factor * ranging_sigma_m(params, raw_distance_m),
-                      factor * zero_sigma_m, raw_distance_m * sigma_factor, offset_sigma_m)
+                      factor * zero_sigma_m, raw_distance_m * sigma_factor)
 
 
 def frame_covariance(rotated_point_m: np.ndarray, rotation_sigma_rad: np.ndarray,

@@ -285,7 +285,7 @@ def adc_codes(voltages_v: np.ndarray, params: PsdParams, rng: np.random.Generato
     sigma = np.sqrt(np.square(noise_v_rms) + adc_noise_v_rms(params) ** 2) * inv_lsb
     rows = quantise_rows((volts * inv_lsb).tolist(), np.broadcast_to(sigma, (4,)).tolist(),
                          rng.standard_normal(4 * n).tolist(), n)
-    return np.array(rows, dtype=np.uint16).reshape(4, n)
+    return np.array(rows, dtype=np.uint16)
 
 
 def quantise_rows(mean_codes: list[float], sigma_codes: list[float],
@@ -338,9 +338,10 @@ class PsdAdc:
     """The PSD and its ADC: one raw block of codes per trigger.
 
     The per-trigger chain runs the functions above on Python floats for the four channels and
-    one numpy pass over the block; the noise comes through a
-    :class:`~trackerpose_ros.core.randomness.NormalStream` of ``rng`` (the same values, in the
-    same order, as the flicker draw (4) and the block draw (4, n) taken from ``rng`` directly).
+    quantises the block with :func:`quantise_rows` (as :func:`adc_codes` does); the noise comes
+    through a :class:`~trackerpose_ros.core.randomness.NormalStream` of ``rng`` (the same values,
+    in the same order, as the flicker draw (4) and the block draw (4, n) taken from ``rng``
+    directly).
 
     Parameters
     ----------

@@ -44,7 +44,7 @@ next setting (``core.point_uncertainty.DistanceZero``, followed through the dist
 inherits the offset in full: every estimate handed out carries ``σ₀² u uᵀ`` in its position
 covariance, ``u`` the line of sight (a Schmidt "consider" term; the filter's own covariance
 and gate are left as they are). *The calibration's own uncertainty* (the reflector offset, the
-elevation offset, the frame: ``core.compensation.calibration_covariance``) is the same kind of
+elevation offset, the frame: ``core.compensation.CalibrationUncertainty``) is the same kind of
 error, constant over the run and common to every point, and is considered the same way when the
 front end is given the calibration the points were compensated with.
 
@@ -67,7 +67,7 @@ from typing import Any
 import numpy as np
 
 from trackerpose_ros.core.clock import NS_PER_S, RigTiming, TriggerClock
-from trackerpose_ros.core.compensation import Calibration, calibration_covariance
+from trackerpose_ros.core.compensation import Calibration, CalibrationUncertainty
 from trackerpose_ros.core.distance_modes import DistancePhase
 from trackerpose_ros.core.ekf import (
     EkfParams,
@@ -209,8 +209,8 @@ class FusionFrontEnd:
                  output: FusionOutputParams = FusionOutputParams(),
                  calibration: Calibration | None = None) -> None:
         self.params = fusion_params(params, robot, timing)
-        self.calibration = calibration if calibration is not None \
-            and (calibration.sphere is not None or calibration.coordinates is not None) else None
+        uncertainty = None if calibration is None else CalibrationUncertainty(calibration)
+        self.calibration_uncertainty = uncertainty if uncertainty and uncertainty.active else None
         self.clock = TriggerClock(timing)
         self.ekf = ErrorStateEkf(self.params, nominal_fk(robot))
         self.history = FusionHistory(self.ekf, self.clock.t0_ns)
@@ -330,7 +330,7 @@ class FusionFrontEnd:
     def _with_consider(self, estimate: SmrEstimate) -> SmrEstimate:
         """``estimate`` with the distance zero's variance along the line of sight and the
         calibration's covariance added to its position covariance (module docstring)."""
-        if self.zero.exact and self.calibration is None:
+        if self.zero.exact and self.calibration_uncertainty is None:
             return estimate  # the usual case, at every estimate: no work
         distance_m = float(np.linalg.norm(estimate.position_m))
         if not math.isfinite(distance_m) or distance_m == 0.0:
@@ -340,8 +340,8 @@ class FusionFrontEnd:
             sigma_m = self.zero.sigma_m(distance_m)
             u = estimate.position_m / distance_m
             pose[:3, :3] += sigma_m * sigma_m * np.outer(u, u)
-        if self.calibration is not None:
-            pose[:3, :3] += calibration_covariance(self.calibration, estimate.position_m)
+        if self.calibration_uncertainty is not None:
+            pose[:3, :3] += self.calibration_uncertainty.covariance(estimate.position_m)
         return dataclasses.replace(estimate, pose_covariance=pose)
 
     def _keep(self, samples: deque[tuple[int, np.ndarray]], stamp_ns: int,
